@@ -26,7 +26,9 @@ scenario (``docs/performance.md`` explains every number and how it is taken):
 ``sim_realtime_factor``, ``sim_realtime_factor_500hz``
     Simulated seconds per wall-clock second of the demo with the camera tracking chain in the
     loop at the paper's rates (optimizer 25 Hz, bridge 125 Hz, fusion 25 Hz, two cameras at
-    30 Hz), and with the optimizer (and the bridge) at 500 Hz.
+    30 Hz), and with the optimizer (and the bridge) at 500 Hz: the median of 5 runs of the 6 s
+    demo (after the earlier stages have warmed every kernel), wall clock of the loop and its
+    scoring (the set-up, the camera calibration included, is not counted).
 ``scaling``
     ``safety_cycle_us`` for 1, 2, 4, 8 people and for 6 and 12 robot capsules, ``tracker_frame_us``
     for 1, 2, 4 cameras, the realtime factor with the optimizer at 25, 125, 500, 1000 Hz.
@@ -121,12 +123,13 @@ class _Sizes:
     demo_s: float  # simulated seconds of the demo runs
     scaling_cycles: int
     tracker_s: float  # simulated seconds of recorded camera frames
+    sim_runs: int  # simulator runs per rate (the median is reported)
 
 
 _FULL = _Sizes(cycles=20_000, warmup=1_000, cvxpy=20_000, demo_s=6.0, scaling_cycles=20_000,
-               tracker_s=6.0)  # fmt: skip
+               tracker_s=6.0, sim_runs=5)  # fmt: skip
 _QUICK = _Sizes(cycles=2_000, warmup=200, cvxpy=200, demo_s=1.0, scaling_cycles=600,
-                tracker_s=1.5)  # fmt: skip
+                tracker_s=1.5, sim_runs=1)  # fmt: skip
 
 
 def stats(samples_us: FloatArray) -> dict[str, float]:
@@ -478,9 +481,9 @@ def _time_tracker(bank: Any, frames: list[SkeletonFrame], n: int, warmup: int) -
 # ------------------------------------------------------------------------ simulator
 
 
-def _sim_rtf(duration_s: float, rate_hz: float | None) -> float:
+def _sim_rtf(duration_s: float, rate_hz: float | None, runs: int = 1) -> float:
     """Realtime factor of the demo with cameras at the paper's rates, the optimizer at
-    ``rate_hz`` (the bridge not slower than the optimizer)."""
+    ``rate_hz`` (the bridge not slower than the optimizer): the median of ``runs`` runs."""
     from hrcsafe.sim.loop import simulate
     from hrcsafe.sim.scenario import load_scenario
 
@@ -492,8 +495,11 @@ def _sim_rtf(duration_s: float, rate_hz: float | None) -> float:
             controller={**sc.controller, "period": period},
             loop={**sc.loop, "bridge_period": min(0.008, period)},
         )
-    result = simulate(sc, "cbf", "paper", perception="cameras")
-    return float(result.summary["realtime_factor"] or 0.0)
+    factors = [
+        float(simulate(sc, "cbf", "paper", perception="cameras").summary["realtime_factor"] or 0)
+        for _ in range(runs)
+    ]
+    return float(np.median(factors))
 
 
 def _peak_memory(duration_s: float) -> dict[str, float]:
@@ -650,7 +656,7 @@ def run_bench(quick: bool = False, progress: ProgressFn | None = None) -> dict[s
         rates: dict[str, float] = {}
         for hz in (25, 125, 500, 1000):
             stage(f"simulator, optimizer at {hz} Hz")
-            rates[str(hz)] = _sim_rtf(sz.demo_s, None if hz == 25 else float(hz))
+            rates[str(hz)] = _sim_rtf(sz.demo_s, None if hz == 25 else float(hz), sz.sim_runs)
         res["sim_realtime_factor"] = rates["25"]
         res["sim_realtime_factor_500hz"] = rates["500"]
         res["scaling"] = {

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hrcsafe.errors import GeometryError
+from hrcsafe.geometry._kernels import line_of_sight_kernel
 from hrcsafe.geometry.capsules import (
     capsule_pair_distances,
     closest_point_on_segment,
@@ -436,3 +437,99 @@ def test_segment_hits_capsules_validation() -> None:
         segment_hits_capsules(np.zeros(3), np.ones((1, 3)), a, b, np.full(3, 0.1))
     with pytest.raises(GeometryError, match=">= 0"):
         segment_hits_capsules(np.zeros(3), np.ones((1, 3)), a, b, np.array([0.1, -1.0]))
+
+
+# --------------------------------------------------------------------------------------------
+# line of sight of a whole skeleton (the simulated cameras' kernel)
+# --------------------------------------------------------------------------------------------
+
+
+def _line_of_sight_ref(
+    origin: np.ndarray,
+    points: np.ndarray,
+    valid: np.ndarray,
+    proximal: np.ndarray,
+    distal: np.ndarray,
+    radius: np.ndarray,
+    own: np.ndarray,
+    ra: np.ndarray,
+    rb: np.ndarray,
+    rr: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """The NumPy formulation of line_of_sight_kernel (segment_hits_capsules and
+    point_capsule_distance), and the number of hits a contained joint ignored."""
+    vis = valid.copy()
+    idx = np.flatnonzero(vis)
+    cap_ok = valid[proximal] & valid[distal]
+    a = np.concatenate([points[proximal][cap_ok], ra])
+    b = np.concatenate([points[distal][cap_ok], rb])
+    r = np.concatenate([radius[cap_ok], rr])
+    own_ = np.concatenate([own[idx][:, cap_ok], np.zeros((len(idx), len(rr)), bool)], axis=1)
+    if r.size == 0 or idx.size == 0:
+        return vis, 0
+    pts = points[idx]
+    hits = segment_hits_capsules(origin, pts, a, b, r)
+    inside = point_capsule_distance(pts[:, None, :], a[None], b[None], r[None]) <= 0.0
+    vis[idx] = ~(hits & ~own_ & ~inside).any(axis=1)
+    return vis, int((hits & ~own_ & inside).sum())
+
+
+def test_line_of_sight_kernel_matches_the_numpy_formulation() -> None:
+    rng = np.random.default_rng(2024)
+    J, C = 17, 12
+    hidden = inside_ignored = visible = 0
+    for _ in range(400):
+        origin = rng.normal(size=3)
+        origin *= rng.uniform(1.5, 3.5) / np.linalg.norm(origin)
+        points = rng.uniform(-0.4, 0.4, (J, 3))
+        valid = rng.random(J) < 0.85
+        points[~valid] = np.nan  # invalid joints may hold anything
+        proximal = rng.integers(0, J, C)
+        distal = rng.integers(0, J, C)
+        radius = rng.uniform(0.0, 0.15, C)
+        own = rng.random((J, C)) < 0.2
+        n_robot = int(rng.integers(0, 7))
+        ra = rng.uniform(-0.6, 0.6, (n_robot, 3))
+        rb = ra + rng.normal(scale=0.3, size=(n_robot, 3))
+        rr = rng.uniform(0.0, 0.12, n_robot)
+        if n_robot and rng.random() < 0.3:  # a joint at a robot capsule's axis: contained
+            j = int(rng.choice(np.flatnonzero(valid)))
+            points[j] = ra[0] + 0.5 * (rb[0] - ra[0])
+        ref, ignored = _line_of_sight_ref(
+            origin, points, valid, proximal, distal, radius, own, ra, rb, rr
+        )
+        out = np.empty(J, dtype=bool)
+        n = line_of_sight_kernel(
+            origin, points, valid, proximal, distal, radius, own, ra, rb, rr, out
+        )
+        np.testing.assert_array_equal(out, ref)
+        assert n == ref.sum()
+        hidden += int((valid & ~ref).sum())
+        visible += int(ref.sum())
+        inside_ignored += ignored
+    # the data exercise every outcome: hidden, visible, hits ignored because of containment
+    assert hidden > 300 and visible > 1000 and inside_ignored > 20
+
+
+def test_line_of_sight_kernel_reports_invalid_input() -> None:
+    origin = np.array([-2.0, 0.0, 1.0])
+    points = np.zeros((3, 3))
+    points[2] = [0.5, 0.0, 1.0]
+    valid = np.ones(3, dtype=bool)
+    prox, dist = np.array([0]), np.array([1])
+    radius, own = np.array([0.1]), np.zeros((3, 1), dtype=bool)
+    ra, rb, rr = np.zeros((1, 3)), np.ones((1, 3)), np.array([0.05])
+    out = np.empty(3, dtype=bool)
+    args = (origin, points, valid, prox, dist, radius, own, ra, rb, rr, out)
+    assert line_of_sight_kernel(*args) >= 0
+    bad_robot = ra.copy()
+    bad_robot[0, 1] = np.nan
+    assert line_of_sight_kernel(*args[:7], bad_robot, rb, rr, out) == -1
+    assert line_of_sight_kernel(*args[:7], ra, rb, np.array([-0.1]), out) == -1
+    assert line_of_sight_kernel(*args[:5], np.array([np.inf]), *args[6:]) == -1
+    bad_points = points.copy()
+    bad_points[2, 0] = np.nan
+    assert line_of_sight_kernel(origin, bad_points, *args[2:]) == -1
+    # ... unless the joint is invalid: invalid joints may hold anything
+    valid[2] = False
+    assert line_of_sight_kernel(origin, bad_points, *args[2:]) == 2

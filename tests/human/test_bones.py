@@ -149,3 +149,46 @@ def test_bad_arguments(reference: BoneReference) -> None:
         correct_bones(REST[:5], None, reference, 0.01)
     with pytest.raises(GeometryError, match="> 0"):
         BoneReference(np.zeros(SK.n_joints), SK)
+
+
+def _correct_bones_numpy(
+    p: np.ndarray, v: np.ndarray, ref: BoneReference, eps: float
+) -> tuple[np.ndarray, int]:
+    """The NumPy form the kernel replaced: one pass per tree depth, over a batch."""
+    sk = ref.skeleton
+    par = np.where(sk.parents >= 0, sk.parents, 0)
+    bone = p - p[..., par, :]
+    length = np.linalg.norm(bone, axis=-1)
+    r = ref.lengths
+    fix = (
+        v
+        & v[..., par]
+        & (sk.parents >= 0)
+        & np.isfinite(r)
+        & np.isfinite(length)
+        & (length > 0)
+        & (np.abs(length - np.nan_to_num(r)) > eps)
+    )
+    scale = np.where(fix, np.nan_to_num(r) / np.where(fix, length, 1.0) - 1.0, 0.0)
+    shift = np.where(fix[..., None], scale[..., None] * np.nan_to_num(bone), 0.0)
+    depth = np.zeros(sk.n_joints, dtype=np.int64)
+    for j in range(1, sk.n_joints):
+        depth[j] = depth[sk.parents[j]] + 1
+    offset = np.zeros_like(p)
+    for d in range(1, int(depth.max()) + 1):
+        js = np.flatnonzero(depth == d)
+        offset[..., js, :] = offset[..., sk.parents[js], :] + shift[..., js, :]
+    return p + offset, int(fix.sum())
+
+
+def test_kernel_matches_the_numpy_form_bit_for_bit(reference: BoneReference) -> None:
+    rng = np.random.default_rng(7)
+    base = StandingHuman().positions
+    p = base + rng.normal(0.0, 0.03, (40, *base.shape))
+    v = rng.random((40, base.shape[0])) > 0.15
+    p[~v] = np.where(rng.random(p[~v].shape) < 0.5, np.nan, 5.0)
+    for eps in (0.0, 0.01, 0.05):
+        got, n = correct_bones(p, v, reference, eps)
+        want, n_ref = _correct_bones_numpy(p, v, reference, eps)
+        np.testing.assert_array_equal(got, want)
+        assert n == n_ref > 0

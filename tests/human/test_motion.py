@@ -510,3 +510,20 @@ def test_sampled_motion_root_rates_are_central_differences_of_the_root_frame() -
         np.testing.assert_allclose(s.alpha[0], a, atol=1e-8)  # rounding / h^2
     s = m.state(1.22)  # the root in its gap: no root rates
     assert not s.joint_valid[0] and np.isnan(s.omega[0]).all()
+
+
+@pytest.mark.parametrize("smoothing", [None, 1e-3])
+def test_sampled_motion_positions_many_equal_one_time_at_a_time(smoothing: float | None) -> None:
+    """The vectorised evaluation gives the per-time positions and validity bit for bit,
+    including the tolerance at stretch ends, the gaps and the held poses outside the samples."""
+    m, _, _ = _gappy_motion(smoothing)
+    edges = [0.5, 0.5 + 5e-7, 0.6 - 5e-7, 0.6, 1.2, 1.25 + 5e-7, 1.5 - 5e-7, 2.0 - 1e-7]
+    ts = np.array([*np.linspace(-0.3, 2.3, 523), *edges, *(m.times[::7] + 2e-6)])
+    pos, ok = m.joint_positions_many(ts)
+    assert pos.shape == (len(ts), J, 3) and ok.shape == (len(ts), J)
+    for k, tt in enumerate(ts):
+        p1, v1 = m.joint_positions(float(tt))
+        np.testing.assert_array_equal(ok[k], v1, err_msg=f"t={tt}")
+        np.testing.assert_array_equal(pos[k], p1, err_msg=f"t={tt}")
+    with pytest.raises(GeometryError, match="finite"):
+        m.joint_positions_many([0.0, np.nan])

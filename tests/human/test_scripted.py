@@ -239,3 +239,23 @@ def test_standing_human_joint_positions() -> None:
     assert ok.all()
     p[0] += 1.0
     np.testing.assert_array_equal(h.joint_positions(0.0)[0], h.state(0.0).positions)
+
+
+@pytest.mark.parametrize("kw", [{}, {"repeats": 3, "peak_speed": 1.6, "pause_s": 0.3}])
+def test_positions_many_equal_one_time_at_a_time(kw: dict[str, float]) -> None:
+    m = reach(**kw)
+    edges = [m.t_start]
+    for _ in range(m.repeats):
+        for d in (m.reach_duration, m.hold_s, m.withdraw_duration, m.pause_s):
+            edges.append(edges[-1] + d)
+    ts = np.concatenate([np.linspace(-0.5, m.duration + 0.5, 1201), edges])
+    s = m.phase_many(ts)
+    pos, ok = m.joint_positions_many(ts)
+    assert pos.shape == (len(ts), SK.n_joints, 3) and ok.all()
+    for k, t in enumerate(ts):
+        np.testing.assert_allclose(s[k], m.phase(float(t))[0], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(pos[k], m.positions(float(t))[0], rtol=0, atol=1e-12)
+    h = StandingHuman(pelvis=(1.0, 0.5, 0.1))
+    hp, hok = h.joint_positions_many(ts[:5])
+    np.testing.assert_array_equal(hp, np.broadcast_to(h.positions, hp.shape))
+    assert hok.shape == (5, SK.n_joints) and hok.all()

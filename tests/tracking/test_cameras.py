@@ -9,11 +9,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hrcsafe.errors import ConfigError
+from hrcsafe.errors import ConfigError, GeometryError
+from hrcsafe.geometry.capsules import point_capsule_distance, segment_hits_capsules
 from hrcsafe.geometry.transforms import RigidTransform, quat_conjugate, quat_multiply
 from hrcsafe.human.scripted import ScriptedReach, StandingHuman
 from hrcsafe.human.skeleton import default_skeleton
+from hrcsafe.human.state import HumanState
 from hrcsafe.tracking.cameras import (
+    DRAW_BLOCK,
     PAPER_POSITION_VARIANCE,
     PAPER_QUATERNION_VARIANCE,
     CameraConfig,
@@ -248,3 +251,134 @@ def test_bad_configuration_raises() -> None:
         CameraConfig("c", pose, outlier_probability=1.5)
     with pytest.raises(ConfigError, match="seed"):
         CameraConfig("c", pose, seed=-1)
+
+
+def _visible_reference(cam: SimulatedCamera, state: HumanState, t: float) -> np.ndarray:
+    """The NumPy formulation of SimulatedCamera.visible (segment_hits_capsules and
+    point_capsule_distance over all body and robot capsules), as a reference."""
+    vis = state.joint_valid.copy()
+    if not cam.config.occlusion or not vis.any():
+        return vis
+    sk = cam.skeleton
+    idx = np.flatnonzero(vis)
+    pts = state.positions[idx]
+    a, b = sk.capsule_endpoints(state.positions)
+    r = sk.capsule_radius
+    cap_ok = sk.capsule_valid(state.joint_valid)
+    own = cam._own_capsules[idx][:, cap_ok]
+    a, b, r = a[cap_ok], b[cap_ok], r[cap_ok]
+    if cam.robot_capsules is not None:
+        ra, rb, rr = cam.robot_capsules(t)
+        a, b, r = np.concatenate([a, ra]), np.concatenate([b, rb]), np.concatenate([r, rr])
+        own = np.concatenate([own, np.zeros((len(idx), len(rr)), dtype=bool)], axis=1)
+    if r.size == 0:
+        return vis
+    hits = segment_hits_capsules(cam.config.pose.translation, pts, a, b, r)
+    inside = point_capsule_distance(pts[:, None, :], a[None], b[None], r[None]) <= 0.0
+    vis[idx] = ~(hits & ~own & ~inside).any(axis=1)
+    return vis
+
+
+def test_visible_matches_the_numpy_formulation_on_random_poses() -> None:
+    rng = np.random.default_rng(7)
+    reach = ScriptedReach(target=(0.45, 0.15, 0.35), t_start=0.2)
+    robot: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    hidden = seen = 0
+    for trial in range(150):
+        base = reach.state(float(rng.uniform(0.0, 3.0)))
+        positions = base.positions + rng.normal(scale=0.08, size=base.positions.shape)
+        valid = rng.random(SK.n_joints) < 0.9
+        positions[~valid] = np.nan
+        state = replace(base, positions=positions, joint_valid=valid)
+        n = int(rng.integers(0, 7))
+        ra = rng.uniform((-0.2, -0.5, 0.0), (1.0, 0.5, 1.6), (n, 3))
+        rb = ra + rng.normal(scale=0.25, size=(n, 3))
+        robot[:] = [(ra, rb, rng.uniform(0.03, 0.1, n))]
+        eye = rng.normal(size=3)
+        eye = 2.5 * eye / np.linalg.norm(eye) + [0.5, 0.0, 1.0]
+        cfg = CameraConfig(camera_id="c", pose=look_at(eye, (0.9, 0.0, 0.9)))
+        cam = SimulatedCamera(cfg, PERSON, (lambda t: robot[0]) if trial % 5 else None)
+        ref = _visible_reference(cam, state, 0.0)
+        got = cam.visible(state, 0.0)
+        np.testing.assert_array_equal(got, ref)
+        assert got.dtype == np.bool_ and got.shape == (SK.n_joints,)
+        hidden += int((valid & ~ref).sum())
+        seen += int(ref.sum())
+    assert hidden > 100 and seen > 1000  # both outcomes are exercised
+
+
+def test_visible_rejects_non_finite_robot_capsules() -> None:
+    bad = (np.full((1, 3), np.nan), np.zeros((1, 3)), np.array([0.1]))
+    cam = SimulatedCamera(camera(), PERSON, robot_capsules=lambda t: bad)
+    with pytest.raises(GeometryError, match="finite"):
+        cam.visible(TRUTH, 0.0)
+    short = (np.zeros((2, 3)), np.zeros((1, 3)), np.array([0.1]))
+    cam = SimulatedCamera(camera(), PERSON, robot_capsules=lambda t: short)
+    with pytest.raises(GeometryError, match="robot capsules"):
+        cam.visible(TRUTH, 0.0)
+    # a state of another skeleton
+    few = replace(TRUTH, positions=TRUTH.positions[:5], joint_valid=TRUTH.joint_valid[:5])
+    with pytest.raises(GeometryError, match="17-joint skeleton"):
+        SimulatedCamera(camera(), PERSON).visible(few, 0.0)
+    # no occlusion: the robot is never asked, every valid joint is visible
+    cam = SimulatedCamera(camera(occlusion=False), PERSON, robot_capsules=lambda t: bad)
+    np.testing.assert_array_equal(cam.visible(TRUTH, 0.0), TRUTH.joint_valid)
+
+
+def _assert_same_frames(a: list[SkeletonFrame], b: list[SkeletonFrame]) -> None:
+    assert len(a) == len(b) > 0
+    for fa, fb in zip(a, b, strict=True):
+        assert (fa.camera_id, fa.stamp, fa.arrival) == (fb.camera_id, fb.stamp, fb.arrival)
+        np.testing.assert_array_equal(fa.positions, fb.positions)
+        np.testing.assert_array_equal(fa.quaternions, fb.quaternions)
+        np.testing.assert_array_equal(fa.valid, fb.valid)
+
+
+def test_frames_do_not_depend_on_when_poll_is_called() -> None:
+    """Polling every millisecond or once at the end gives the same frames (several blocks
+    of variates, outliers, latency jitter above the period, a stuck window, a robot)."""
+    motion = ScriptedReach(target=(0.45, 0.15, 0.35), t_start=0.2)
+    cfg = camera(
+        outlier_probability=0.05,
+        latency_jitter_s=0.04,
+        stuck_windows=((1.0, 1.3),),
+        loss_windows=((2.5, 2.7),),
+    )
+
+    def robot(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x = 0.3 + 0.2 * math.sin(t)
+        return np.array([[x, -0.4, 0.9]]), np.array([[x, 0.4, 0.9]]), np.array([0.06])
+
+    t_end = 3 * DRAW_BLOCK / cfg.rate_hz + 0.5
+    often = collect(SimulatedCamera(cfg, motion, robot), t_end, step=0.001)
+    once = SimulatedCamera(cfg, motion, robot).poll(t_end)
+    _assert_same_frames(often, once)
+    assert len(once) > 2.5 * DRAW_BLOCK
+    # asking for capture times, in any order, changes nothing either
+    cam = SimulatedCamera(cfg, motion, robot)
+    ks = np.random.default_rng(3).permutation(4 * DRAW_BLOCK)
+    times = {int(k): cam.capture_time(int(k)) for k in ks}
+    mixed: list[SkeletonFrame] = []
+    for t in np.arange(0.0, t_end + 1e-9, 0.02):
+        mixed += cam.poll(float(t))
+        cam.capture_time(int(ks[int(t * 50) % len(ks)]))
+    _assert_same_frames(mixed, once)
+    fresh = SimulatedCamera(cfg, motion, robot)
+    assert all(fresh.capture_time(k) == times[k] for k in range(4 * DRAW_BLOCK))
+    stamps = [f.stamp for f in once]
+    assert set(stamps) <= set(times.values())
+
+
+def test_outliers_do_not_change_the_noise_of_the_other_joints() -> None:
+    cfg = camera(occlusion=False)
+    clean = collect(SimulatedCamera(cfg, PERSON), 3.0, step=0.05)
+    jumpy = collect(SimulatedCamera(replace(cfg, outlier_probability=0.1), PERSON), 3.0, 0.05)
+    assert [f.stamp for f in clean] == [f.stamp for f in jumpy]
+    p0 = np.stack([f.positions for f in clean])
+    p1 = np.stack([f.positions for f in jumpy])
+    same = (p0 == p1).all(axis=-1)
+    assert 0.05 < 1.0 - same.mean() < 0.15  # the outliers, and only them, moved
+    assert (np.linalg.norm(p1 - p0, axis=-1)[~same] >= 0.3 - 1e-9).all()
+    np.testing.assert_array_equal(
+        np.stack([f.quaternions for f in clean]), np.stack([f.quaternions for f in jumpy])
+    )

@@ -10,6 +10,10 @@ Every kernel is compiled once for the argument types in its signature (float64 a
 layout) and cached on disk (``cache=True``), so that importing the package does not recompile
 and no kernel ever compiles inside a control cycle.  The scalar helpers are inlined into the
 kernels that call them.
+
+:func:`line_of_sight_kernel` and :func:`transform_rows_kernel` serve the simulated cameras
+(:mod:`hrcsafe.tracking.cameras`): the occlusion test of a whole skeleton and the frame change
+of its joints, one call per camera frame.
 """
 
 from __future__ import annotations
@@ -253,3 +257,166 @@ def min_pair_distance_batch(ra, rb, rr, ha, hb, hr, valid, dist, which):
         dist[k] = min_pair_distance(ra[k], rb[k], rr, ha[k], hb[k], hr, valid[k], w)
         which[k, 0] = w[0]
         which[k, 1] = w[1]
+
+
+#: Margin [m] of the bounding-sphere pre-test of :func:`line_of_sight_kernel`: far above the
+#: rounding error of the test, so that it only skips pairs the exact test would not count.
+BOUNDING_MARGIN = 1e-9
+
+
+@nb.njit(
+    int64(
+        _R1,
+        _R2,
+        _RB1,
+        types.Array(int64, 1, "A", readonly=True),
+        types.Array(int64, 1, "A", readonly=True),
+        _R1,
+        types.Array(boolean, 2, "A", readonly=True),
+        _R2,
+        _R2,
+        _R1,
+        boolean[:],
+    ),
+    cache=True,
+)
+def line_of_sight_kernel(origin, points, valid, proximal, distal, radius, own, ra, rb, rr, out):
+    """Line-of-sight visibility of the valid joints of a skeleton from ``origin``.
+
+    ``out[j]`` is ``True`` when joint ``j`` is valid and the segment ``origin -> points[j]``
+    passes through no capsule that can hide it: a body capsule ``c`` (axis
+    ``points[proximal[c]] -> points[distal[c]]``, radius ``radius[c]``, both end joints valid)
+    with ``own[j, c]`` false, or a robot capsule ``(ra, rb, rr)``; a capsule that contains the
+    joint (surface distance <= 0, the formula of ``capsules.closest_point_on_segment``) never
+    hides it.  A hit is an axis distance strictly smaller than the radius, computed with the
+    formula of :func:`segments_hit_kernel` (bit-identical decisions); pairs whose segment stays
+    :data:`BOUNDING_MARGIN` clear of the capsule's bounding sphere are skipped without it.
+
+    Returns the number of visible joints, or ``-1`` if a value read was invalid (a non-finite
+    origin, valid joint position or robot capsule, a radius that is not finite and >= 0); the
+    visibility is meaningless then.
+    """
+    n_body = radius.shape[0]
+    n_all = n_body + rr.shape[0]
+    ok = True
+    p0x, p0y, p0z = origin[0], origin[1], origin[2]
+    if not (math.isfinite(p0x) and math.isfinite(p0y) and math.isfinite(p0z)):
+        ok = False
+    for j in range(points.shape[0]):
+        if valid[j]:
+            for i in range(3):
+                if not math.isfinite(points[j, i]):
+                    ok = False
+    # the capsules that can hide a joint: axis start, axis vector, radius; bounding sphere
+    # (centre relative to the origin, radius plus margin)
+    active = np.zeros(n_all, dtype=np.bool_)
+    cap = np.empty((n_all, 7))
+    sph = np.empty((n_all, 4))
+    for c in range(n_all):
+        if c < n_body:
+            ia = proximal[c]
+            ib = distal[c]
+            rc = radius[c]
+            if not (rc >= 0.0 and math.isfinite(rc)):
+                ok = False
+            if not (valid[ia] and valid[ib]):
+                continue
+            q0x, q0y, q0z = points[ia, 0], points[ia, 1], points[ia, 2]
+            q1x, q1y, q1z = points[ib, 0], points[ib, 1], points[ib, 2]
+        else:
+            k = c - n_body
+            q0x, q0y, q0z = ra[k, 0], ra[k, 1], ra[k, 2]
+            q1x, q1y, q1z = rb[k, 0], rb[k, 1], rb[k, 2]
+            rc = rr[k]
+            if not (rc >= 0.0 and math.isfinite(rc)):
+                ok = False
+            for i in range(3):
+                if not (math.isfinite(ra[k, i]) and math.isfinite(rb[k, i])):
+                    ok = False
+        active[c] = True
+        d2x, d2y, d2z = q1x - q0x, q1y - q0y, q1z - q0z
+        cap[c, 0], cap[c, 1], cap[c, 2] = q0x, q0y, q0z
+        cap[c, 3], cap[c, 4], cap[c, 5] = d2x, d2y, d2z
+        cap[c, 6] = rc
+        sph[c, 0] = q0x + 0.5 * d2x - p0x
+        sph[c, 1] = q0y + 0.5 * d2y - p0y
+        sph[c, 2] = q0z + 0.5 * d2z - p0z
+        sph[c, 3] = 0.5 * math.sqrt(d2x * d2x + d2y * d2y + d2z * d2z) + rc + BOUNDING_MARGIN
+    if not ok:
+        return -1
+    n_visible = 0
+    for j in range(points.shape[0]):
+        out[j] = False
+        if not valid[j]:
+            continue
+        xx, xy, xz = points[j, 0], points[j, 1], points[j, 2]
+        d1x, d1y, d1z = xx - p0x, xy - p0y, xz - p0z
+        inv1 = 1.0 / (d1x * d1x + d1y * d1y + d1z * d1z + ZERO_LENGTH_SQ)
+        seen = True
+        for c in range(n_all):
+            if not active[c] or (c < n_body and own[j, c]):
+                continue
+            # pre-test: distance of the sphere centre to the segment, against the sphere radius
+            mx, my, mz = sph[c, 0], sph[c, 1], sph[c, 2]
+            u = clip01((mx * d1x + my * d1y + mz * d1z) * inv1)
+            ex, ey, ez = mx - u * d1x, my - u * d1y, mz - u * d1z
+            if ex * ex + ey * ey + ez * ez > sph[c, 3] * sph[c, 3]:
+                continue
+            q0x, q0y, q0z = cap[c, 0], cap[c, 1], cap[c, 2]
+            d2x, d2y, d2z = cap[c, 3], cap[c, 4], cap[c, 5]
+            rc = cap[c, 6]
+            s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
+            dx = s * d1x + p0x - (t * d2x + q0x)
+            dy = s * d1y + p0y - (t * d2y + q0y)
+            dz = s * d1z + p0z - (t * d2z + q0z)
+            if not math.sqrt(dx * dx + dy * dy + dz * dz) < rc:
+                continue
+            # the segment passes through the capsule: it hides the joint unless it contains it
+            wx, wy, wz = xx - q0x, xy - q0y, xz - q0z
+            e_ = d2x * d2x + d2y * d2y + d2z * d2z + ZERO_LENGTH_SQ
+            u = clip01((wx * d2x + wy * d2y + wz * d2z) / e_)
+            ex = xx - (q0x + u * d2x)
+            ey = xy - (q0y + u * d2y)
+            ez = xz - (q0z + u * d2z)
+            if math.sqrt(ex * ex + ey * ey + ez * ez) - rc <= 0.0:
+                continue
+            seen = False
+            break
+        out[j] = seen
+        if seen:
+            n_visible += 1
+    return n_visible
+
+
+@nb.njit(void(_R2, _R2, _RB1, _R2, _R1, _R1, _R2, _R2, _F2, _F2), cache=True)
+def transform_rows_kernel(points, quats, mask, rot, trans, quat, dp, dq, p_out, q_out):
+    """Points and orientations of the rows in ``mask`` in another frame, perturbed.
+
+    ``p_out[j] = rot @ points[j] + trans + dp[j]`` and ``q_out[j]`` the normalised
+    ``quat ⊗ quats[j] + dq[j]`` (Hamilton product, as :func:`transforms.quat_multiply`; ``quat``
+    the quaternion of ``rot``) where ``mask[j]``; ``nan`` and the identity ``(1, 0, 0, 0)``
+    elsewhere (rows whose inputs are never read).
+    """
+    aw, ax, ay, az = quat[0], quat[1], quat[2], quat[3]
+    for j in range(points.shape[0]):
+        if not mask[j]:
+            for i in range(3):
+                p_out[j, i] = math.nan
+            q_out[j, 0] = 1.0
+            q_out[j, 1] = 0.0
+            q_out[j, 2] = 0.0
+            q_out[j, 3] = 0.0
+            continue
+        x, y, z = points[j, 0], points[j, 1], points[j, 2]
+        for i in range(3):
+            p_out[j, i] = rot[i, 0] * x + rot[i, 1] * y + rot[i, 2] * z + trans[i] + dp[j, i]
+        bw, bx, by, bz = quats[j, 0], quats[j, 1], quats[j, 2], quats[j, 3]
+        qw = aw * bw - ax * bx - ay * by - az * bz + dq[j, 0]
+        qx = aw * bx + ax * bw + ay * bz - az * by + dq[j, 1]
+        qy = aw * by - ax * bz + ay * bw + az * bx + dq[j, 2]
+        qz = aw * bz + ax * by - ay * bx + az * bw + dq[j, 3]
+        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        q_out[j, 0] = qw / n
+        q_out[j, 1] = qx / n
+        q_out[j, 2] = qy / n
+        q_out[j, 3] = qz / n

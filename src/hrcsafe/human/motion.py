@@ -158,6 +158,11 @@ class JointPositions(Protocol):
         """Joint positions ``(J, 3)`` [m] at ``t`` [s] (NaN where unknown) and where known."""
         ...
 
+    def joint_positions_many(self, times: ArrayLike) -> tuple[FloatArray, BoolArray]:
+        """:meth:`joint_positions` at each of ``times`` (N,) [s]: ``(N, J, 3)`` and ``(N, J)``,
+        in one vectorised evaluation (the simulator scores every 1 ms step this way)."""
+        ...
+
 
 # --------------------------------------------------------------------------------------------
 # small vector helpers
@@ -1139,6 +1144,35 @@ class SampledMotion:
     def joint_positions(self, t: float) -> tuple[FloatArray, BoolArray]:
         """The same as :meth:`positions` (the :class:`JointPositions` protocol)."""
         return self.positions(t)
+
+    def joint_positions_many(self, times: ArrayLike) -> tuple[FloatArray, BoolArray]:
+        """:meth:`positions` at each of ``times`` (N,) [s], vectorised over the times.
+
+        Returns ``(N, J, 3)`` positions [m] (NaN where invalid) and ``(N, J)`` validity, the
+        same numbers as ``N`` calls of :meth:`positions`.
+        """
+        ts = np.asarray(times, dtype=float).reshape(-1)
+        if not np.isfinite(ts).all():
+            raise GeometryError("joint_positions_many: times must be finite")
+        t_all, tol = self.times, self.TIME_TOLERANCE_S
+        tc = np.clip(ts, t_all[0], t_all[-1])
+        end = max(len(t_all) - 2, 0)
+        i = np.clip(np.searchsorted(t_all, tc, side="right") - 1, 0, end)  # _interval
+        # _stretches_at, vectorised: the stretch of interval i, or of a neighbour within tol
+        sid = self._cover[i + 1]
+        nxt = np.minimum(i + 1, len(t_all) - 1)
+        starts = ((i + 1) < len(t_all)) & (t_all[nxt] - tc <= tol)
+        sid = np.where(starts[:, None] & (self._cover[i + 2] >= 0), self._cover[i + 2], sid)
+        ends = tc - t_all[i] <= tol
+        sid = np.where(ends[:, None] & (sid < 0), self._cover[i], sid)
+        ok = sid >= 0
+        first, last, offset = self._bounds[sid].transpose(2, 0, 1)  # each (N, J)
+        ii = np.minimum(np.maximum(i[:, None], first), last)
+        c = self._coefs[:4].take(ii + offset, 1)  # (4, N, J, 3)
+        sv = (tc[:, None] - t_all[ii])[..., None]
+        s2 = sv * sv
+        pos = ((c[3] + c[2] * sv) + c[1] * s2) + c[0] * (s2 * sv)
+        return np.where(ok[..., None], pos, np.nan), ok
 
     def state(self, t: float) -> HumanState:
         """True state at time ``t`` [s] (see the class docstring)."""

@@ -318,6 +318,14 @@ class StandingHuman:
         """
         return self._state.positions.copy(), self._state.joint_valid.copy()
 
+    def joint_positions_many(self, times: ArrayLike) -> tuple[FloatArray, BoolArray]:
+        """The rest pose at each of ``times`` (N,) [s]: ``(N, J, 3)`` [m] and ``(N, J)``."""
+        n = np.asarray(times, dtype=float).reshape(-1).shape[0]
+        s = self._state
+        return np.broadcast_to(s.positions, (n, *s.positions.shape)).copy(), np.broadcast_to(
+            s.joint_valid, (n, *s.joint_valid.shape)
+        ).copy()
+
     def state(self, t: float) -> HumanState:
         """The (constant) state, stamped ``t`` [s]."""
         return _restamped(self._state, t)
@@ -607,6 +615,33 @@ class ScriptedReach:
         """The same as :meth:`positions` (the :class:`~hrcsafe.human.motion.JointPositions`
         protocol)."""
         return self.positions(t)
+
+    def phase_many(self, times: ArrayLike) -> FloatArray:
+        """The path parameter :math:`s` of :meth:`phase` at each of ``times`` (N,) [s]."""
+        t = np.asarray(times, dtype=float).reshape(-1)
+        s = np.zeros_like(t)
+        k = self.t_start
+        for _ in range(self.repeats):
+            reach = (t >= k) & (t < k + self._reach)
+            s = np.where(reach, min_jerk((t - k) / self._reach)[0], s)
+            k += self._reach
+            s = np.where((t >= k) & (t < k + self.hold_s), 1.0, s)
+            k += self.hold_s
+            back = (t >= k) & (t < k + self._withdraw)
+            s = np.where(back, 1.0 - min_jerk((t - k) / self._withdraw)[0], s)
+            k += self._withdraw + self.pause_s
+        return s
+
+    def joint_positions_many(self, times: ArrayLike) -> tuple[FloatArray, BoolArray]:
+        """:meth:`positions` at each of ``times`` (N,) [s], vectorised over the times:
+        ``(N, J, 3)`` [m] and ``(N, J)`` (all known)."""
+        f = self._fast
+        hand = f.hand0 + self.phase_many(times)[:, None] * f.delta  # (N, 3)
+        e = self._arm(hand)
+        p = np.repeat(self._rest[None], len(hand), axis=0)
+        ie, iw, ih = f.arm
+        p[:, ie], p[:, iw], p[:, ih] = e, e + f.wrist_ratio * (hand - e), hand
+        return p, np.ones(p.shape[:2], dtype=bool)
 
     def state(self, t: float) -> HumanState:
         """True state at ``t`` [s]; quaternion signs agree with the rest pose's.

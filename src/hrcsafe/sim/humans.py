@@ -38,9 +38,9 @@ class Perception(Protocol):
         """The human state available to the controller at time ``t`` (robot at ``q``)."""
         ...
 
-    def truth(self, t: float) -> tuple[FloatArray, NDArray[np.bool_]] | None:
-        """True joint positions ``(J, 3)`` [m] and where they are known, at ``t``, for scoring
-        (``None`` when there is no human)."""
+    def truth_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]] | None:
+        """True joint positions ``(N, J, 3)`` [m] and where they are known ``(N, J)``, at each
+        of ``times`` (N,) [s], for scoring after the run (``None`` when there is no human)."""
         ...
 
     def summary(self) -> dict[str, Any]:
@@ -83,6 +83,10 @@ class FramedMotion:
         p, v = joint_positions(self.motion, t)
         return (p, v) if self._identity else (self.world_to_base.apply(p), v)
 
+    def joint_positions_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        p, v = joint_positions_many(self.motion, times)
+        return (p, v) if self._identity else (self.world_to_base.apply(p), v)
+
 
 def joint_positions(motion: Any, t: float) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Joint positions and validity of any motion, the cheap way when it has one."""
@@ -92,6 +96,22 @@ def joint_positions(motion: Any, t: float) -> tuple[FloatArray, NDArray[np.bool_
         return np.asarray(p, dtype=float), np.asarray(v, dtype=bool)
     s = motion.state(t)
     return s.positions, s.joint_valid
+
+
+def joint_positions_many(motion: Any, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Joint positions ``(N, J, 3)`` [m] and validity ``(N, J)`` of any motion at ``times``
+    (N,) [s]: one vectorised call when the motion has ``joint_positions_many``, else one
+    :func:`joint_positions` per time."""
+    ts = np.asarray(times, dtype=float).reshape(-1)
+    fast = getattr(motion, "joint_positions_many", None)
+    if fast is not None:
+        p, v = fast(ts)
+        return np.asarray(p, dtype=float), np.asarray(v, dtype=bool)
+    pairs = [joint_positions(motion, float(t)) for t in ts]
+    if not pairs:
+        n = len(motion.state(0.0).joint_valid)
+        return np.empty((0, n, 3)), np.empty((0, n), dtype=bool)
+    return np.stack([p for p, _ in pairs]), np.stack([v for _, v in pairs])
 
 
 class NoHuman:
@@ -114,6 +134,10 @@ class NoHuman:
             alpha=np.zeros((self._n, 3)),
             joint_valid=np.zeros(self._n, dtype=bool),
         )
+
+    def joint_positions_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        n = np.asarray(times).reshape(-1).shape[0]
+        return np.full((n, self._n, 3), np.nan), np.zeros((n, self._n), dtype=bool)
 
 
 _SCRIPTED_KEYS = {
@@ -238,8 +262,8 @@ class GroundTruthPerception:
     def observe(self, t: float, q: FloatArray) -> HumanState:
         return self.motion.state(max(0.0, t - self.latency_s))
 
-    def truth(self, t: float) -> tuple[FloatArray, NDArray[np.bool_]] | None:
-        return None if self._is_empty else joint_positions(self.motion, t)
+    def truth_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]] | None:
+        return None if self._is_empty else joint_positions_many(self.motion, times)
 
     def summary(self) -> dict[str, Any]:
         return {}

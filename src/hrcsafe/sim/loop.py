@@ -9,6 +9,12 @@ Rates (Table 1; every period a multiple of ``sim_dt``):
 * the controller (nominal PD + safety optimizer) runs every ``controller.period``;
 * the ground-truth separation is scored at every ``sim_dt`` step.
 
+Between two ticks nothing but the robot changes, so the loop visits only the ticks and
+integrates the held command up to the next one in one compiled call
+(:meth:`~hrcsafe.sim.robot.SimulatedRobot.advance`, the same numbers as step by step); the
+ground truth for scoring is evaluated for all steps at once after the run
+(``Perception.truth_many``).
+
 Ground truth enters the controller only through the perception object, and only in
 ``ground_truth`` perception mode; metrics never feed back into control.
 """
@@ -254,10 +260,8 @@ def simulate(
     wall0 = time.perf_counter()
     max_human_speed = 0.0
     robot_caused = 0
-    tr_pos = np.zeros((n_steps, skeleton.n_joints, 3))
-    tr_valid = np.zeros((n_steps, skeleton.n_joints), dtype=bool)
-    has_truth = np.zeros(n_steps, dtype=bool)
-    for k in range(n_steps):
+    k = 0
+    while k < n_steps:
         t = k * dt
         if k % every_track == 0:
             human_state = percept.observe(t, sim.q)
@@ -288,17 +292,21 @@ def simulate(
                 progress(t, scenario.duration_s)
         if k % every_bridge == 0:
             sim.bridge_tick()
-        sim.integrate(dt)
-        log_q[k] = sim.q
-        log_qd[k] = sim.qd
-        truth = percept.truth(t + dt)
-        if truth is not None:
-            tr_pos[k], tr_valid[k] = truth
-            has_truth[k] = True
+        # nothing happens until the next tick: integrate the held command up to it in one call
+        nxt = min(
+            n_steps,
+            (k // every_track + 1) * every_track,
+            (k // every_ctrl + 1) * every_ctrl,
+            (k // every_bridge + 1) * every_bridge,
+        )
+        sim.advance(nxt - k, dt, log_q[k:nxt], log_qd[k:nxt])
+        k = nxt
+    # the ground truth after each step, evaluated for all steps at once (never fed back)
+    truth = percept.truth_many(log_t + dt)
     # score the whole run at once from the stored ground truth (never fed back into control)
-    idx = np.flatnonzero(has_truth)
-    if idx.size:
-        pos, valid = tr_pos[idx], tr_valid[idx]
+    if truth is not None and n_steps:
+        idx = np.arange(n_steps)
+        pos, valid = truth
         ra_all, rb_all = robot.capsules_at_many(log_q[idx])
         hv_all = valid[:, skeleton.capsule_proximal] & valid[:, skeleton.capsule_distal]
         hv3 = hv_all[..., None]

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hrcsafe.errors import HrcsafeError
+from hrcsafe.sim._kernels import integrate_steps
 
 FloatArray = NDArray[np.float64]
 
@@ -98,4 +99,26 @@ class SimulatedRobot:
         if hit.any():
             q = np.clip(q, self.q_lower, self.q_upper)
             qd = np.where(hit, 0.0, qd)
+        self.q, self.qd = q, qd
+
+    def advance(self, n: int, dt: float, q_out: FloatArray, qd_out: FloatArray) -> None:
+        """Advance ``n`` steps of ``dt`` [s] under the active command, as ``n`` calls of
+        :meth:`integrate` (the same numbers bit for bit) but in one compiled call.
+
+        Parameters
+        ----------
+        n : int
+            Number of steps (>= 0).
+        dt : float
+            Step [s].
+        q_out, qd_out : FloatArray, shape (>= n, nv)
+            Rows ``0..n-1`` receive the joint positions [rad] and velocities [rad/s] after each
+            step.
+        """
+        if n < 0 or q_out.shape[0] < n or qd_out.shape[0] < n:
+            raise HrcsafeError(f"advance: {n} steps do not fit output rows {q_out.shape[0]}")
+        q, qd = self.q.copy(), self.qd.copy()
+        integrate_steps(
+            q, qd, self._active, n, dt, self.q_lower, self.q_upper, self.qd_limit, q_out, qd_out
+        )
         self.q, self.qd = q, qd

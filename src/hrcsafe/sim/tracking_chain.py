@@ -50,7 +50,7 @@ from hrcsafe.human.motion import HumanMotion
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
-from hrcsafe.sim.humans import joint_positions
+from hrcsafe.sim.humans import joint_positions_many
 from hrcsafe.tracking.bank import FusionCamera, FusionSettings, GateSettings, TrackerBank
 from hrcsafe.tracking.cameras import CameraConfig, SimulatedCamera, default_camera_pair, look_at
 from hrcsafe.tracking.frames import SkeletonFrame
@@ -370,6 +370,7 @@ class CameraPerception:
         self._w = self.setup.warmup_s
         seen = _Delayed(motion, self._w)
         self._q: FloatArray = np.zeros(robot.nv)
+        self._caps: tuple[FloatArray, FloatArray, FloatArray] | None = None
         self.cameras = [
             SimulatedCamera(cfg, seen, self._robot_capsules, skeleton) for cfg in self.setup.cameras
         ]
@@ -379,18 +380,23 @@ class CameraPerception:
         self._frozen = FrozenFrameFilter()
         self._last_t = 0.0
         self._invalid_s = 0.0
-        self._sq_err = 0.0
-        self._n_err = 0
+        self._est_t: list[float] = []
+        self._est_p: list[FloatArray] = []
+        self._est_v: list[NDArray[np.bool_]] = []
         self._bones_corrected = 0
         self._frames = 0
         self._ticks = 0
 
     def _robot_capsules(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        a, b = self.robot.capsules_at(self._q)
-        return a, b, self.robot.capsules.radius
+        # the robot's configuration of this tick (every capture polled in it sees the same)
+        if self._caps is None:
+            a, b = self.robot.capsules_at(self._q)
+            self._caps = (a, b, self.robot.capsules.radius)
+        return self._caps
 
     def observe(self, t: float, q: FloatArray) -> HumanState:
         self._q = np.asarray(q, dtype=float)
+        self._caps = None
         arrived: list[SkeletonFrame] = []
         tau = t + self._w
         for cam in self.cameras:
@@ -427,12 +433,10 @@ class CameraPerception:
             est.alpha,
             est.joint_valid,
         )
-        true_p, true_v = joint_positions(self.motion, t)
-        m = true_v & out.joint_valid
-        if m.any():
-            d = out.positions[m] - true_p[m]
-            self._sq_err += float(np.sum(d * d))
-            self._n_err += int(m.sum())
+        # scored against the ground truth after the run (summary), all ticks at once
+        self._est_t.append(t)
+        self._est_p.append(out.positions)
+        self._est_v.append(out.joint_valid)
         return out
 
     def _hidden_part_near_robot(self, est: HumanState, missing: NDArray[np.bool_]) -> bool:
@@ -454,12 +458,18 @@ class CameraPerception:
                 return True
         return False
 
-    def truth(self, t: float) -> tuple[FloatArray, NDArray[np.bool_]] | None:
-        return joint_positions(self.motion, t)
+    def truth_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]] | None:
+        return joint_positions_many(self.motion, times)
 
     def summary(self) -> dict[str, Any]:
         c = self.bank.counters
-        rms = math.sqrt(self._sq_err / self._n_err) if self._n_err else None
+        rms = None
+        if self._est_t:
+            true_p, true_v = joint_positions_many(self.motion, np.asarray(self._est_t))
+            m = true_v & np.asarray(self._est_v)
+            if m.any():
+                d = np.asarray(self._est_p)[m] - true_p[m]
+                rms = math.sqrt(float(np.sum(d * d)) / int(m.sum()))
         sec = {k: v.rms_residual_m for k, v in self.calibration.secondary.items()}
         return {
             "tracking_position_rmse_m": rms,

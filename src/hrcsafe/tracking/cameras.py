@@ -30,9 +30,16 @@ Camera frame: the optical convention, z along the viewing axis, x right, y down 
 A frame is only emitted when at least one joint is visible (a tracker that sees nobody sends
 nothing: "data missing" in the paper's words).
 
-Randomness is drawn per capture index ``k`` from ``np.random.default_rng((seed, k))``, a fixed
-number of variates each, so the frames depend on the seed and the motion only: not on how often
-or when :meth:`SimulatedCamera.poll` is called.
+Randomness is drawn in blocks of :data:`DRAW_BLOCK` consecutive captures: block ``b`` (captures
+``b * DRAW_BLOCK`` to ``(b + 1) * DRAW_BLOCK - 1``) draws all its variates at once, as arrays and
+in a fixed order, from ``np.random.default_rng((seed, b))``, and is kept while its captures are
+simulated.  The variates of capture ``k`` are therefore a function of the seed and ``k`` alone,
+and the frames depend on the seed and the motion only: not on how often or when
+:meth:`SimulatedCamera.poll` (or :meth:`SimulatedCamera.capture_time`) is called.
+
+The per-frame work (occlusion test and frame change of all joints) runs in two compiled kernels
+(:func:`hrcsafe.geometry._kernels.line_of_sight_kernel` and ``transform_rows_kernel``), so that
+a frame costs a few microseconds besides the evaluation of the motion and the robot capsules.
 """
 
 from __future__ import annotations
@@ -46,8 +53,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hrcsafe.errors import ConfigError
-from hrcsafe.geometry.capsules import point_capsule_distance, segment_hits_capsules
+from hrcsafe.errors import ConfigError, GeometryError
+from hrcsafe.geometry._kernels import line_of_sight_kernel, transform_rows_kernel
 from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.motion import HumanMotion
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
@@ -58,6 +65,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 __all__ = [
+    "DRAW_BLOCK",
     "PAPER_POSITION_VARIANCE",
     "PAPER_QUATERNION_VARIANCE",
     "CameraConfig",
@@ -72,6 +80,9 @@ __all__ = [
 PAPER_POSITION_VARIANCE = (3.2e-6, 8.4e-7, 1.91e-7)
 #: The paper's quaternion EKF measurement noise R (w, x, y, z components).
 PAPER_QUATERNION_VARIANCE = (1.238e-5, 4.756e-5, 2.957e-5, 4.99e-5)
+
+#: Number of consecutive captures whose random variates are drawn together (module docstring).
+DRAW_BLOCK = 64
 
 #: Robot capsules at a time [s]: ``t -> (a (k, 3), b (k, 3), r (k,))`` [m], world frame.
 CapsulesFn = Callable[[float], tuple[FloatArray, FloatArray, FloatArray]]
@@ -282,15 +293,50 @@ def default_camera_pair(
 
 
 @dataclass(frozen=True, eq=False)
-class _Draws:
-    """The random variates of one capture (always the same number, for determinism)."""
+class _Block:
+    """The random variates of :data:`DRAW_BLOCK` consecutive captures (module docstring).
 
-    jitter: float
-    latency: float
-    position_noise: FloatArray
+    Attributes
+    ----------
+    first : int
+        Index of the block's first capture.
+    stamps : list of float
+        Capture times [s] (nominal grid plus clipped clock jitter).
+    latency : list of float
+        Transport latencies [s], >= 0.
+    position_offset : FloatArray, shape (B, J, 3)
+        Position noise plus outlier jumps [m], camera frame.
+    quaternion_noise : FloatArray, shape (B, J, 4)
+        Additive quaternion component noise (before renormalisation).
+    """
+
+    first: int
+    stamps: list[float]
+    latency: list[float]
+    position_offset: FloatArray
     quaternion_noise: FloatArray
-    outlier: BoolArray
-    jump: FloatArray
+
+
+def _as_capsules(
+    value: tuple[ArrayLike, ArrayLike, ArrayLike],
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Robot capsules ``(a (k, 3), b (k, 3), r (k,))`` [m] as float arrays; checks the shapes."""
+    ra = np.asarray(value[0], dtype=np.float64)
+    rb = np.asarray(value[1], dtype=np.float64)
+    rr = np.asarray(value[2], dtype=np.float64)
+    if ra.ndim != 2:
+        ra = ra.reshape(-1, 3)
+    if rb.ndim != 2:
+        rb = rb.reshape(-1, 3)
+    if rr.ndim != 1:
+        rr = rr.reshape(-1)
+    n = rr.shape[0]
+    if ra.shape != (n, 3) or rb.shape != (n, 3):
+        raise GeometryError(
+            f"robot capsules must be a (k, 3), b (k, 3), r (k,), got {ra.shape}, {rb.shape}, "
+            f"{rr.shape}"
+        )
+    return ra, rb, rr
 
 
 class SimulatedCamera:
@@ -332,6 +378,16 @@ class SimulatedCamera:
         near[child, sk.parents[child]] = True
         near[sk.parents[child], child] = True
         self._own_capsules = near[:, sk.capsule_proximal] | near[:, sk.capsule_distal]
+        # the kernels' inputs, in their types, once
+        self._origin = np.ascontiguousarray(config.pose.translation, dtype=np.float64)
+        self._proximal = np.ascontiguousarray(sk.capsule_proximal, dtype=np.int64)
+        self._distal = np.ascontiguousarray(sk.capsule_distal, dtype=np.int64)
+        self._radius = np.ascontiguousarray(sk.capsule_radius, dtype=np.float64)
+        self._rotation = np.ascontiguousarray(self._to_data.rotation, dtype=np.float64)
+        self._translation = np.ascontiguousarray(self._to_data.translation, dtype=np.float64)
+        self._quaternion = np.ascontiguousarray(self._to_data.quaternion, dtype=np.float64)
+        self._no_robot = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+        self._n_joints = sk.n_joints
         self.reset()
 
     @property
@@ -341,90 +397,155 @@ class SimulatedCamera:
     def reset(self) -> None:
         """Forget the frames produced so far (start again from capture 0)."""
         self._next_k = 0
-        self._next_draws: _Draws | None = None
+        self._blocks: dict[int, _Block] = {}
         self._pending: list[tuple[float, int, SkeletonFrame]] = []
         self._last_values: tuple[FloatArray, FloatArray, BoolArray] | None = None
         self._last_arrival = -np.inf
 
     # ---- randomness and timing ---------------------------------------------------------
 
-    def _draws(self, k: int) -> _Draws:
+    def _block(self, b: int) -> _Block:
+        """The variates of block ``b`` (drawn on first use, then kept with the previous one)."""
+        blk = self._blocks.get(b)
+        if blk is not None:
+            return blk
         c = self.config
         J = self.skeleton.n_joints
-        rng = np.random.default_rng((c.seed, k))
+        B = DRAW_BLOCK
+        rng = np.random.default_rng((c.seed, b))
+        # fixed order and sizes: the variates of a capture depend on (seed, k) only; the outlier
+        # variates come last and are not drawn when there are no outliers, so that the noise is
+        # the same with and without them
+        timing = rng.standard_normal((2, B))
+        pos = (rng.standard_normal((B * J, 3)) @ self._chol_p.T).reshape(B, J, 3)
+        quat = (rng.standard_normal((B * J, 4)) @ self._chol_q.T).reshape(B, J, 4)
+        if c.outlier_probability > 0.0:
+            outlier = rng.random((B, J)) < c.outlier_probability
+            length = rng.uniform(c.outlier_jump_m[0], c.outlier_jump_m[1], (B, J))
+            direction = rng.standard_normal((B, J, 3))
+            norm = np.sqrt(np.einsum("bji,bji->bj", direction, direction))
+            pos += (np.where(outlier, length, 0.0) / norm)[:, :, None] * direction
         limit = 0.4 * c.period_s
-        jitter = float(np.clip(rng.normal(0.0, 1.0) * c.clock_jitter_s, -limit, limit))
-        latency = max(0.0, c.latency_s + c.latency_jitter_s * float(rng.normal(0.0, 1.0)))
-        pos = rng.standard_normal((J, 3)) @ self._chol_p.T
-        quat = rng.standard_normal((J, 4)) @ self._chol_q.T
-        outlier = rng.random(J) < c.outlier_probability
-        length = rng.uniform(c.outlier_jump_m[0], c.outlier_jump_m[1], J)
-        direction = rng.standard_normal((J, 3))
-        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-        return _Draws(jitter, latency, pos, quat, outlier, length[:, None] * direction)
+        first = b * B
+        k = np.arange(first, first + B)
+        jitter = np.clip(timing[0] * c.clock_jitter_s, -limit, limit)
+        stamps = c.phase_s + k / c.rate_hz + jitter
+        latency = np.maximum(0.0, c.latency_s + c.latency_jitter_s * timing[1])
+        blk = _Block(first, stamps.tolist(), latency.tolist(), pos, quat)
+        # poll() moves forward through the blocks; capture_time() may look at any
+        for old in [key for key in self._blocks if key != b - 1]:
+            del self._blocks[old]
+        self._blocks[b] = blk
+        return blk
 
     def capture_time(self, k: int) -> float:
         """Capture time [s] of capture ``k`` (nominal grid plus clock jitter)."""
-        return self._stamp(k, self._draws(k))
-
-    def _stamp(self, k: int, d: _Draws) -> float:
-        c = self.config
-        return c.phase_s + k / c.rate_hz + d.jitter
+        b = k // DRAW_BLOCK
+        return self._block(b).stamps[k - b * DRAW_BLOCK]
 
     # ---- one capture -------------------------------------------------------------------
 
     def visible(self, state: HumanState, t: float) -> BoolArray:
-        """Joints of ``state`` in the line of sight of the camera at time ``t`` (world frame)."""
-        vis = state.joint_valid.copy()
-        if not self.config.occlusion or not vis.any():
-            return vis
-        sk = self.skeleton
-        idx = np.flatnonzero(vis)
-        pts = state.positions[idx]
-        a, b = sk.capsule_endpoints(state.positions)
-        r = sk.capsule_radius
-        cap_ok = sk.capsule_valid(state.joint_valid)
-        own = self._own_capsules[idx][:, cap_ok]
-        a, b, r = a[cap_ok], b[cap_ok], r[cap_ok]
-        if self.robot_capsules is not None:
-            ra, rb, rr = self.robot_capsules(t)
-            ra = np.asarray(ra, dtype=float).reshape(-1, 3)
-            rb = np.asarray(rb, dtype=float).reshape(-1, 3)
-            rr = np.asarray(rr, dtype=float).reshape(-1)
-            a, b, r = np.concatenate([a, ra]), np.concatenate([b, rb]), np.concatenate([r, rr])
-            own = np.concatenate([own, np.zeros((len(idx), len(rr)), dtype=bool)], axis=1)
-        if r.size == 0:
-            return vis
-        origin = self.config.pose.translation
-        hits = segment_hits_capsules(origin, pts, a, b, r)
-        inside = point_capsule_distance(pts[:, None, :], a[None], b[None], r[None]) <= 0.0
-        vis[idx] = ~(hits & ~own & ~inside).any(axis=1)
-        return vis
+        """Joints of ``state`` in the line of sight of the camera at time ``t`` (world frame).
 
-    def _frame(self, k: int, d: _Draws) -> SkeletonFrame | None:
+        Parameters
+        ----------
+        state : HumanState
+            Where the person is (world frame); only its valid joints can be visible.
+        t : float
+            Time [s] at which the robot capsules are evaluated (if the camera has a robot).
+
+        Returns
+        -------
+        BoolArray, shape (J,)
+            ``True`` for the valid joints that no capsule hides (module docstring).
+
+        Raises
+        ------
+        GeometryError
+            If the state does not have the skeleton's joints, a valid joint position or a robot
+            capsule is not finite, or a radius is negative.
+        """
+        return self._line_of_sight(state, t)[0]
+
+    def _check_state(self, state: HumanState) -> None:
+        """The shapes of ``state`` fit the skeleton (the kernels do not check indices)."""
+        J = self._n_joints
+        if (
+            state.positions.shape != (J, 3)
+            or state.quaternions.shape != (J, 4)
+            or state.joint_valid.shape != (J,)
+        ):
+            raise GeometryError(
+                f"camera {self.camera_id!r}: a state of the {J}-joint skeleton needs positions "
+                f"({J}, 3), quaternions ({J}, 4) and joint_valid ({J},), got "
+                f"{state.positions.shape}, {state.quaternions.shape}, {state.joint_valid.shape}"
+            )
+
+    def _line_of_sight(self, state: HumanState, t: float) -> tuple[BoolArray, int]:
+        """:meth:`visible` and the number of visible joints."""
+        self._check_state(state)
+        valid = np.asarray(state.joint_valid, dtype=bool)
+        if not self.config.occlusion or not valid.any():
+            vis = valid.copy()
+            return vis, int(np.count_nonzero(vis))
+        ra, rb, rr = (
+            self._no_robot if self.robot_capsules is None else _as_capsules(self.robot_capsules(t))
+        )
+        vis = np.empty(valid.shape[0], dtype=bool)
+        n = line_of_sight_kernel(
+            self._origin,
+            np.asarray(state.positions, dtype=np.float64),
+            valid,
+            self._proximal,
+            self._distal,
+            self._radius,
+            self._own_capsules,
+            ra,
+            rb,
+            rr,
+            vis,
+        )
+        if n < 0:
+            raise GeometryError(
+                f"camera {self.camera_id!r} at t={t:.3f}s: the valid joint positions and the "
+                "robot capsules must be finite and the capsule radii >= 0"
+            )
+        return vis, n
+
+    def _frame(self, blk: _Block, i: int) -> SkeletonFrame | None:
+        """Capture ``blk.first + i``, or ``None`` when the camera sends nothing."""
         c = self.config
-        stamp = self._stamp(k, d)
+        stamp = blk.stamps[i]
         # one camera's stream is first in, first out: a frame never overtakes the previous one
-        arrival = max(stamp + d.latency, self._last_arrival)
+        arrival = max(stamp + blk.latency[i], self._last_arrival)
         self._last_arrival = arrival
-        if _in_windows(stamp, c.loss_windows) is not None:
+        if c.loss_windows and _in_windows(stamp, c.loss_windows) is not None:
             return None
-        if _in_windows(stamp, c.stuck_windows) is not None:
+        if c.stuck_windows and _in_windows(stamp, c.stuck_windows) is not None:
             if self._last_values is None:
                 return None
             p, q, v = self._last_values
             return SkeletonFrame(c.camera_id, stamp, p.copy(), q.copy(), v.copy(), arrival)
         state = self.motion.state(stamp)
-        vis = self.visible(state, stamp)
-        if not vis.any():
+        vis, n_visible = self._line_of_sight(state, stamp)
+        if n_visible == 0:
             return None
-        J = self.skeleton.n_joints
-        p = np.full((J, 3), np.nan)
-        q = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (J, 1))
-        p[vis] = self._to_data.apply(state.positions[vis]) + d.position_noise[vis]
-        p[vis & d.outlier] += d.jump[vis & d.outlier]
-        qn = self._to_data.apply_quat(state.quaternions[vis]) + d.quaternion_noise[vis]
-        q[vis] = qn / np.linalg.norm(qn, axis=1, keepdims=True)
+        J = self._n_joints
+        p = np.empty((J, 3))
+        q = np.empty((J, 4))
+        transform_rows_kernel(
+            np.asarray(state.positions, dtype=np.float64),
+            np.asarray(state.quaternions, dtype=np.float64),
+            vis,
+            self._rotation,
+            self._translation,
+            self._quaternion,
+            blk.position_offset[i],
+            blk.quaternion_noise[i],
+            p,
+            q,
+        )
         self._last_values = (p, q, vis)
         return SkeletonFrame(c.camera_id, stamp, p.copy(), q.copy(), vis.copy(), arrival)
 
@@ -436,17 +557,25 @@ class SimulatedCamera:
         Captures up to ``t`` are simulated on demand (the motion and the robot capsules are
         evaluated at their capture times).  Calling with an earlier ``t`` returns nothing new.
         """
+        B = DRAW_BLOCK
+        pending = self._pending
+        k = self._next_k
+        b = k // B
+        blk = self._block(b)
         while True:
-            k = self._next_k
-            if self._next_draws is None:
-                self._next_draws = self._draws(k)
-            if self._stamp(k, self._next_draws) > t:
+            i = k - blk.first
+            if i == B:
+                b += 1
+                blk = self._block(b)
+                i = 0
+            if blk.stamps[i] > t:
                 break
-            frame = self._frame(k, self._next_draws)
+            frame = self._frame(blk, i)
             if frame is not None:
-                heapq.heappush(self._pending, (frame.arrival, k, frame))
-            self._next_k, self._next_draws = k + 1, None
+                heapq.heappush(pending, (frame.arrival, k, frame))
+            k += 1
+            self._next_k = k
         out = []
-        while self._pending and self._pending[0][0] <= t:
-            out.append(heapq.heappop(self._pending)[2])
+        while pending and pending[0][0] <= t:
+            out.append(heapq.heappop(pending)[2])
         return out

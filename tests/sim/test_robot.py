@@ -1,0 +1,47 @@
+"""The simulated robot: the batched integration is the step-by-step one, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrcsafe.errors import HrcsafeError
+from hrcsafe.sim.robot import SimulatedRobot
+
+LOWER = np.array([-1.0, -2.0, -0.5, -3.0, -3.0, -3.0])
+UPPER = np.array([1.0, 2.0, 0.5, 3.0, 3.0, 3.0])
+QD_LIMIT = np.array([3.0, 3.0, 1.0, 3.0, 3.0, 0.5])
+
+
+def _robot() -> SimulatedRobot:
+    return SimulatedRobot([0.9, 0.0, -0.45, 0.1, 0.0, 0.0], LOWER, UPPER, QD_LIMIT)
+
+
+def test_advance_equals_integrate_through_limits() -> None:
+    """Random commands drive joints into their speed and position limits; the compiled
+    ``advance`` must give exactly the states of ``integrate`` step by step."""
+    rng = np.random.default_rng(3)
+    a, b = _robot(), _robot()
+    dt = 1e-3
+    at_limit = np.zeros(6, dtype=bool)
+    for _ in range(60):
+        qdd = rng.normal(0.0, 40.0, 6)
+        n = int(rng.integers(0, 12))
+        for r in (a, b):
+            r.command(qdd)
+            r.bridge_tick()
+        q_out, qd_out = np.empty((n, 6)), np.empty((n, 6))
+        a.advance(n, dt, q_out, qd_out)
+        for k in range(n):
+            b.integrate(dt)
+            np.testing.assert_array_equal(q_out[k], b.q)
+            np.testing.assert_array_equal(qd_out[k], b.qd)
+            at_limit |= (b.q == LOWER) | (b.q == UPPER)
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(a.qd, b.qd)
+    assert at_limit.any()  # the test did reach a position limit
+
+
+def test_advance_rejects_outputs_too_short() -> None:
+    with pytest.raises(HrcsafeError, match="do not fit"):
+        _robot().advance(5, 1e-3, np.empty((4, 6)), np.empty((5, 6)))
