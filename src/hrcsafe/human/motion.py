@@ -57,19 +57,22 @@ central differences of the frame (step :data:`ROOT_RATE_STEP_S`).
 
 Cost
 ----
-``state(t)`` is called at up to 1 kHz by the simulation, one pose at a time, so it avoids NumPy
-calls on tiny arrays (each costs about a microsecond whatever its size): the frames,
-quaternions and swing rates are computed bone by bone in plain floats (:func:`_pose`),
-:class:`SampledMotion` evaluates one coefficient table for all joints at once, and a motion
-that moves only some joints recomputes only the bones they touch (:class:`_PartlyMoving`).
-:func:`bone_frames` and :func:`bone_orientations` run the same code pose by pose on a batch
-(about 50 us a pose, some five times a vectorised form; they serve set-up and analysis).
-Positions alone (``joint_positions(t)``, :class:`JointPositions`) cost a fifth of a state.
+``state(t)`` is called at up to 1 kHz by the simulation, one pose at a time, where every NumPy
+call on tiny arrays costs about a microsecond whatever its size.  So the walk down the tree
+(frames, quaternions and swing rates, bone by bone: :func:`_pose`), the root frame and its
+rates, and :class:`SampledMotion`'s cubics are compiled kernels (:mod:`hrcsafe.human._kernels`:
+numba, the formulas and the order of operations of the plain-Python form they replace, whose
+numbers they give bit for bit, tested).  ``SampledMotion.state`` costs about 22 us on the Vicon
+recordings (100 us in plain Python; most of what is left is NumPy glue around the kernels), and
+a motion that moves only some joints recomputes only the bones they touch
+(:class:`_PartlyMoving`: ``ScriptedReach.state`` about 50 us, most of it the arm's
+kinematics).  :func:`bone_frames` and :func:`bone_orientations` run the same kernel over a batch
+(about 2 us a pose; they serve set-up and analysis).  Positions alone (``joint_positions(t)``,
+:class:`JointPositions`) cost about a third of a state.
 """
 
 from __future__ import annotations
 
-import math
 from bisect import bisect_left, bisect_right
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -82,6 +85,14 @@ from scipy.interpolate import BSpline, CubicSpline, make_smoothing_spline
 
 from hrcsafe.errors import ConfigError, GeometryError
 from hrcsafe.geometry.transforms import cross
+from hrcsafe.human import _kernels
+from hrcsafe.human._kernels import (
+    body_axes_kernel,
+    bone_frames_kernel,
+    bone_pose_kernel,
+    cubics_kernel,
+    root_rates_kernel,
+)
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState
 
@@ -105,11 +116,11 @@ __all__ = [
 
 #: Weight of the transported twist reference against the limb-plane normal (whose length is the
 #: sine of the elbow / knee flexion): the plane dominates beyond about 15° of flexion.
-PLANE_FALLBACK_WEIGHT = 0.25
+PLANE_FALLBACK_WEIGHT = _kernels.PLANE_FALLBACK_WEIGHT  # 0.25 (the kernels' constant)
 #: Time step [s] of the central differences that give the root frame's angular rates.
 ROOT_RATE_STEP_S = 1e-3
 #: Bones shorter than this [m] have no direction.
-MIN_BONE_LENGTH = 1e-9
+MIN_BONE_LENGTH = _kernels.MIN_BONE_LENGTH  # 1e-9
 
 #: Children of the root whose twist reference is the body's up axis (the others take left).
 _UP_REFERENCED = frozenset({"l_hip", "r_hip"})
@@ -227,9 +238,25 @@ def joint_state_valid(valid: ArrayLike, skeleton: Skeleton | None = None) -> Boo
     return v & v[..., tree.par]  # the root is its own parent in the tree
 
 
-#: One bone for :func:`_pose`: (joint, parent, twist reference: 1 U, 2 L, 0 the parent's
-#: carried, next joint of its limb plane or -1, the plane's sign).
+#: One bone of :attr:`_Tree.steps`: (joint, parent, twist reference: 1 U, 2 L, 0
+#: the parent's carried, next joint of its limb plane or -1, the plane's sign).
 _Step = tuple[int, int, int, int, float]
+
+
+@dataclass(frozen=True, eq=False)
+class _Bones:
+    """Bones for :func:`~hrcsafe.human._kernels.bone_pose_kernel`, parents first: ``index``
+    (S, 4) rows ``(joint, parent, twist reference, next joint)`` of the :data:`_Step` s and
+    ``sign`` (S,) their limb planes' signs."""
+
+    index: IntArray
+    sign: FloatArray
+
+    @staticmethod
+    def of(steps: Iterable[_Step]) -> _Bones:
+        rows = list(steps)
+        index = np.array([s[:4] for s in rows], dtype=np.int64).reshape(len(rows), 4)
+        return _Bones(index, np.array([s[4] for s in rows], dtype=np.float64))
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,17 +268,19 @@ class _Tree:
     par: IntArray
     #: The bones, parents first.
     steps: tuple[_Step, ...]
+    #: The same, packed for the kernels.
+    bones: _Bones
     #: Body axes from ``p[axis_a] - p[axis_b]`` (rows: hips, shoulders, neck - root) where the
     #: skeleton has both joints (``axis_known``).
     axis_a: IntArray
     axis_b: IntArray
     axis_known: BoolArray
 
-    def moved(self, joints: set[int]) -> tuple[_Step, ...]:
-        """The :attr:`steps` of the bones whose frames change when ``joints`` move (all of them
-        when the root frame does)."""
+    def moved(self, joints: set[int]) -> _Bones:
+        """The :attr:`bones` whose frames change when ``joints`` move (all of them when the
+        root frame does)."""
         if joints & {self.root, *self.axis_a[self.axis_known], *self.axis_b[self.axis_known]}:
-            return self.steps
+            return self.bones
         out: list[_Step] = []
         redo: set[int] = set()
         for step in self.steps:
@@ -259,7 +288,7 @@ class _Tree:
             if j in joints or p in joints or c in joints or p in redo:
                 out.append(step)
                 redo.add(j)
-        return tuple(out)
+        return _Bones.of(out)
 
 
 @lru_cache(maxsize=8)
@@ -269,7 +298,7 @@ def _tree(skeleton: Skeleton) -> _Tree:
     names, n = sk.joint_names, sk.n_joints
     root = int(np.flatnonzero(sk.parents < 0)[0])
     par = np.where(sk.parents >= 0, sk.parents, root).astype(np.int64)
-    steps = []
+    steps: list[_Step] = []
     for j in range(n):  # the skeleton lists parents first
         if j == root:
             continue
@@ -286,67 +315,35 @@ def _tree(skeleton: Skeleton) -> _Tree:
         root=root,
         par=par,
         steps=tuple(steps),
+        bones=_Bones.of(steps),
         axis_a=np.array(
-            [names.index(a) if k else 0 for (a, _), k in zip(pairs, known, strict=True)]
+            [names.index(a) if k else 0 for (a, _), k in zip(pairs, known, strict=True)],
+            dtype=np.int64,
         ),
         axis_b=np.array(
-            [names.index(b) if k else 0 for (_, b), k in zip(pairs, known, strict=True)]
+            [names.index(b) if k else 0 for (_, b), k in zip(pairs, known, strict=True)],
+            dtype=np.int64,
         ),
         axis_known=known,
     )
 
 
-def _body_axes(pairs: list[list[float]], known: list[bool]) -> tuple[list[float], list[float]]:
-    """Root frame axes (x = left, y = up) of one pose, orthonormal (module docstring).
-
-    ``pairs``: the differences ``p[axis_a] - p[axis_b]`` [m] of :class:`_Tree` (hips,
-    shoulders, neck - root), usable where ``known``.
-    """
-    left, up = [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]
-    for k in (0, 1):  # the hips, else the shoulders, else world +y
-        if known[k]:
-            dx, dy, dz = pairs[k]
-            n = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if MIN_BONE_LENGTH < n < math.inf:
-                left = [dx / n, dy / n, dz / n]
-                break
-    if known[2]:  # toward the neck, else world +z
-        dx, dy, dz = pairs[2]
-        n = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if MIN_BONE_LENGTH < n < math.inf:
-            up = [dx / n, dy / n, dz / n]
-    y, n = _perp_unit(up, left)
-    if n <= 1e-6:  # a torso lying along the hip line cannot happen; keep world +z if it does
-        y, _ = _perp_unit([0.0, 0.0, 1.0], left)
-    return left, y
-
-
-def _perp_unit(v: list[float], u: list[float]) -> tuple[list[float], float]:
-    """The component of ``v`` perpendicular to the unit vector ``u``, normalised (zero if not
-    longer than MIN_BONE_LENGTH), and its length."""
-    ux, uy, uz = u
-    a = v[0] * ux + v[1] * uy + v[2] * uz
-    px, py, pz = v[0] - a * ux, v[1] - a * uy, v[2] - a * uz
-    n = math.sqrt(px * px + py * py + pz * pz)
-    return ([px / n, py / n, pz / n] if n > MIN_BONE_LENGTH else [0.0, 0.0, 0.0]), n
-
-
 @dataclass(eq=False)
 class _Pose:
-    """Bone frames of one pose, flattened Python lists (the output of :func:`_pose`).
+    """Bone frames of one pose (the output of :func:`_pose`).
 
-    ``x``, ``y`` (3 J): frame axes (x: unit bone direction, zero without one; root: left, up);
-    ``q`` (4 J): quaternions (w, x, y, z), the identity where undefined; ``defined`` (J);
-    ``omega``, ``alpha`` (3 J): swing rates (NaN where the state is undefined; the root's are
-    left to the caller), empty unless asked for.
+    ``x``, ``y`` (J, 3): frame axes (x: unit bone direction, zero without one; root: left, up);
+    ``q`` (J, 4): quaternions (w, x, y, z), the identity where undefined; ``defined`` (J,);
+    ``omega``, ``alpha`` (J, 3): swing rates (NaN where the state is undefined; the root's are
+    left to the caller), empty (0, 3) unless asked for.
     """
 
-    x: list[float]
-    y: list[float]
-    q: list[float]
-    defined: list[bool]
-    omega: list[float]
-    alpha: list[float]
+    x: FloatArray
+    y: FloatArray
+    q: FloatArray
+    defined: BoolArray
+    omega: FloatArray
+    alpha: FloatArray
 
     def copy(self) -> _Pose:
         return _Pose(
@@ -359,234 +356,110 @@ class _Pose:
         )
 
 
-def _pose(
-    p: list[float],
-    valid: list[bool],
-    tree: _Tree,
-    axes: tuple[list[float], list[float]],
-    vel: list[float] | None = None,
-    acc: list[float] | None = None,
-    reference: list[float] | None = None,
-    start: _Pose | None = None,
-    steps: tuple[_Step, ...] | None = None,
-) -> _Pose:
-    """Bone frames (module docstring), quaternions and swing rates of one pose, bone by bone.
+#: "No rates" and "no sign reference" for the kernels.
+_NO_VECTORS = np.empty((0, 3))
+_NO_QUATERNIONS = np.empty((0, 4))
 
-    Plain Python floats.  The frames are a walk down the tree (each bone's y-axis is its
-    parent's carried along), and on arrays of a few joints every NumPy call costs about a
-    microsecond whatever its size: the vectorised form of these steps (depth by depth, some
-    60 calls) costs as much as this loop over all 17 bones (about 2.5 us each with the rates),
-    while the loop pays only for the bones it visits, the defined ones (no legs in the Vicon
-    data) or those that moved (:class:`_PartlyMoving`).
+
+def _pose(
+    p: FloatArray,
+    valid: BoolArray,
+    tree: _Tree,
+    axes: FloatArray,
+    vel: FloatArray | None = None,
+    acc: FloatArray | None = None,
+    reference: FloatArray | None = None,
+    start: _Pose | None = None,
+    bones: _Bones | None = None,
+) -> _Pose:
+    """Bone frames (module docstring), quaternions and swing rates of one pose, bone by bone
+    (:func:`~hrcsafe.human._kernels.bone_pose_kernel`).
+
+    The frames are a walk down the tree (each bone's y-axis is its parent's carried along); on
+    arrays of a few joints every NumPy call costs about a microsecond whatever its size, so the
+    walk is compiled: about 4 us a pose with the rates, call included, where the plain-Python
+    loop over the bones it replaces cost 30-40 us and a vectorised form (depth by depth, some 60
+    NumPy calls) as much.
 
     Parameters
     ----------
-    p : list of float, length 3 J
-        Joint positions [m], flattened; anything where not ``valid``.
-    valid : list of bool, length J
+    p : FloatArray, shape (J, 3)
+        Joint positions [m]; anything where not ``valid``.
+    valid : BoolArray, shape (J,)
         Known joints.
     tree : _Tree
         :func:`_tree` of the skeleton.
-    axes : tuple of list of float
-        The root frame's x- and y-axes (:func:`_body_axes`).
-    vel, acc : list of float, optional
-        Joint velocities [m/s] and accelerations [m/s^2], flattened: compute the swing rates.
-    reference : list of float, length 4 J, optional
+    axes : FloatArray, shape (2, 3)
+        The root frame's x- and y-axes (:func:`_root_axes`).
+    vel, acc : FloatArray, shape (J, 3), optional
+        Joint velocities [m/s] and accelerations [m/s^2]: compute the swing rates.
+    reference : FloatArray, shape (J, 4), optional
         Quaternions to agree in sign with (else ``w >= 0``).
-    start, steps : optional
-        Redo only these :attr:`_Tree.steps` (:meth:`_Tree.moved`) of the pose ``start``, which
-        is updated: for a pose of which only some joints move.
+    start, bones : optional
+        Redo only these bones (:meth:`_Tree.moved`) of the pose ``start``, which is updated:
+        for a pose of which only some joints move.
 
     Returns
     -------
     _Pose
     """
-    n = len(valid)
     rates = vel is not None and acc is not None
-    vel, acc = vel or [], acc or []
-    lx, ly, lz = left = axes[0]
-    hx, hy, hz = up = axes[1]
     if start is None:
-        nan = math.nan
+        n = len(valid)
         out = _Pose(
-            [0.0] * 3 * n,
-            [0.0] * 3 * n,
-            [1.0, 0.0, 0.0, 0.0] * n,
-            [False] * n,
-            [nan] * 3 * n if rates else [],
-            [nan] * 3 * n if rates else [],
+            np.empty((n, 3)),
+            np.empty((n, 3)),
+            np.empty((n, 4)),
+            np.empty(n, dtype=bool),
+            np.empty((n, 3)) if rates else _NO_VECTORS,
+            np.empty((n, 3)) if rates else _NO_VECTORS,
         )
-        r = tree.root
-        out.x[3 * r : 3 * r + 3], out.y[3 * r : 3 * r + 3] = left, up
-        out.defined[r] = valid[r]
-        if valid[r]:
-            zx, zy, zz = ly * hz - lz * hy, lz * hx - lx * hz, lx * hy - ly * hx
-            out.q[4 * r : 4 * r + 4] = _quat(lx, ly, lz, hx, hy, hz, zx, zy, zz, reference, r)
-        elif reference is not None and reference[4 * r] < 0.0:
-            out.q[4 * r] = -1.0
     else:
         out = start
-    x, y, q, defined, omega, alpha = out.x, out.y, out.q, out.defined, out.omega, out.alpha
-    sqrt, inf, shortest, e = math.sqrt, math.inf, MIN_BONE_LENGTH, PLANE_FALLBACK_WEIGHT
-    for j, pj, ref_kind, c, sign in tree.steps if steps is None else steps:
-        k, kp = 3 * j, 3 * pj
-        dx, dy, dz = p[k] - p[kp], p[k + 1] - p[kp + 1], p[k + 2] - p[kp + 2]
-        length = sqrt(dx * dx + dy * dy + dz * dz)
-        both = valid[j] and valid[pj]
-        if both and shortest < length < inf:
-            inv = 1.0 / length
-            ux, uy, uz = dx * inv, dy * inv, dz * inv
-        else:
-            inv = ux = uy = uz = 0.0
-        x[k] = ux
-        x[k + 1] = uy
-        x[k + 2] = uz
-        if rates and both:
-            # swing rates: omega = u x d' / r, alpha = (u x d'' - 2 (u . d') omega) / r
-            ex, ey, ez = vel[k] - vel[kp], vel[k + 1] - vel[kp + 1], vel[k + 2] - vel[kp + 2]
-            fx, fy, fz = acc[k] - acc[kp], acc[k + 1] - acc[kp + 1], acc[k + 2] - acc[kp + 2]
-            ox = (uy * ez - uz * ey) * inv
-            oy = (uz * ex - ux * ez) * inv
-            oz = (ux * ey - uy * ex) * inv
-            g = 2.0 * (ux * ex + uy * ey + uz * ez)
-            omega[k] = ox
-            omega[k + 1] = oy
-            omega[k + 2] = oz
-            alpha[k] = (uy * fz - uz * fy - g * ox) * inv
-            alpha[k + 1] = (uz * fx - ux * fz - g * oy) * inv
-            alpha[k + 2] = (ux * fy - uy * fx - g * oz) * inv
-        if inv == 0.0:  # undefined: the identity
-            defined[j] = False
-            q[4 * j] = -1.0 if reference is not None and reference[4 * j] < 0.0 else 1.0
-            continue
-        defined[j] = True
-        # the twist reference (module docstring)
-        carried = False
-        if ref_kind:  # a child of the root: U (1) or L (2)
-            rx, ry, rz = (hx, hy, hz) if ref_kind == 1 else (lx, ly, lz)
-            usable = abs(rx * ux + ry * uy + rz * uz) < 0.999
-        elif defined[pj]:
-            # the parent's y-axis carried by the minimal rotation R from the parent's direction
-            # a to this one, u: R = I + [w]x + [w]x^2 / (1 + c) = I - s s^T / (1 + c) + 2 u a^T
-            # (w = a x u, c = a . u, s = a + u); it does not exist for a bone folded back
-            ax, ay, az = x[kp], x[kp + 1], x[kp + 2]
-            c1 = 1.0 + ax * ux + ay * uy + az * uz
-            usable = carried = c1 > 1e-6
-            if carried:
-                bx, by, bz = y[kp], y[kp + 1], y[kp + 2]
-                sx, sy, sz = ax + ux, ay + uy, az + uz
-                f = (sx * bx + sy * by + sz * bz) / c1
-                g = 2.0 * (ax * bx + ay * by + az * bz)
-                rx, ry, rz = bx - f * sx + g * ux, by - f * sy + g * uy, bz - f * sz + g * uz
-        else:
-            usable = False
-        if not usable:  # the fallback: up, or left for a vertical bone
-            vertical = abs(hx * ux + hy * uy + hz * uz) >= 0.95
-            rx, ry, rz = (lx, ly, lz) if vertical else (hx, hy, hz)
-        if not carried:  # make it perpendicular (the carried one is: R a = u)
-            a = rx * ux + ry * uy + rz * uz
-            rx, ry, rz = rx - a * ux, ry - a * uy, rz - a * uz
-            m = sqrt(rx * rx + ry * ry + rz * rz)  # > 0.04 by the limits above
-            rx, ry, rz = rx / m, ry / m, rz / m
-        if c >= 0 and valid[c]:
-            # the limb-plane normal u x u_next (weight 1; the reference PLANE_FALLBACK_WEIGHT)
-            kc = 3 * c
-            cx, cy, cz = p[kc] - p[k], p[kc + 1] - p[k + 1], p[kc + 2] - p[k + 2]
-            m = sqrt(cx * cx + cy * cy + cz * cz)
-            if shortest < m < inf:  # the next bone has a direction
-                w = sign / m
-                rx = w * (uy * cz - uz * cy) + e * rx
-                ry = w * (uz * cx - ux * cz) + e * ry
-                rz = w * (ux * cy - uy * cx) + e * rz
-                m = sqrt(rx * rx + ry * ry + rz * rz)
-                if m > 1e-9:
-                    rx, ry, rz = rx / m, ry / m, rz / m
-                else:  # the normal cancels the reference (only possible through the fallbacks)
-                    vertical = abs(hx * ux + hy * uy + hz * uz) >= 0.7
-                    rx, ry, rz = _perp_unit(left if vertical else up, [ux, uy, uz])[0]
-        y[k] = rx
-        y[k + 1] = ry
-        y[k + 2] = rz
-        zx, zy, zz = uy * rz - uz * ry, uz * rx - ux * rz, ux * ry - uy * rx
-        q[4 * j : 4 * j + 4] = _quat(ux, uy, uz, rx, ry, rz, zx, zy, zz, reference, j)
+    b = tree.bones if bones is None else bones
+    bone_pose_kernel(
+        p,
+        valid,
+        b.index,
+        b.sign,
+        tree.root,
+        start is None,
+        axes,
+        vel if rates else _NO_VECTORS,
+        acc if rates else _NO_VECTORS,
+        _NO_QUATERNIONS if reference is None else reference,
+        out.x,
+        out.y,
+        out.q,
+        out.defined,
+        out.omega,
+        out.alpha,
+    )
     return out
 
 
-def _quat(
-    m00: float,
-    m10: float,
-    m20: float,
-    m01: float,
-    m11: float,
-    m21: float,
-    m02: float,
-    m12: float,
-    m22: float,
-    reference: list[float] | None,
-    j: int,
-) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) of the rotation matrix with columns ``(m00, m10, m20)``, ...
-
-    Shepperd's method as :func:`~hrcsafe.geometry.transforms.matrix_to_quat` (the row of
-    :math:`4 q q^T` with the largest diagonal term, normalised; ``w >= 0``); then the sign
-    flipped to agree with quaternion ``j`` of ``reference``, if given.
-    """
-    k0, k1 = 1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22
-    k2, k3 = 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22
-    if k0 >= k1 and k0 >= k2 and k0 >= k3:
-        w, a, b, c = k0, m21 - m12, m02 - m20, m10 - m01
-    elif k1 >= k2 and k1 >= k3:
-        w, a, b, c = m21 - m12, k1, m01 + m10, m02 + m20
-    elif k2 >= k3:
-        w, a, b, c = m02 - m20, m01 + m10, k2, m12 + m21
-    else:
-        w, a, b, c = m10 - m01, m02 + m20, m12 + m21, k3
-    s = 1.0 / math.sqrt(w * w + a * a + b * b + c * c)
-    if w < 0.0:
-        s = -s
-    if reference is not None:
-        i = 4 * j
-        if (
-            w * reference[i] + a * reference[i + 1] + b * reference[i + 2] + c * reference[i + 3]
-        ) * s < 0.0:
-            s = -s
-    return w * s, a * s, b * s, c * s
+def _root_axes(p: FloatArray, v: BoolArray, tree: _Tree) -> FloatArray:
+    """The root frame axes (x = left, y = up; module docstring) of poses ``p`` (B, J, 3) with
+    the validity ``v`` (J,) or (B, J): ``(B, 2, 3)``
+    (:func:`~hrcsafe.human._kernels.body_axes_kernel`)."""
+    out = np.empty((p.shape[0], 2, 3))
+    body_axes_kernel(
+        p, v[None] if v.ndim == 1 else v, tree.axis_a, tree.axis_b, tree.axis_known, out
+    )
+    return out
 
 
-def _root_axes(p: FloatArray, v: BoolArray, tree: _Tree) -> list[tuple[list[float], list[float]]]:
-    """:func:`_body_axes` of poses ``p`` (B, J, 3) with the validity ``v`` (J,) or (B, J)."""
-    pairs = (p.take(tree.axis_a, -2) - p.take(tree.axis_b, -2)).tolist()
-    known = v.take(tree.axis_a, -1) & v.take(tree.axis_b, -1) & tree.axis_known
-    kb = known.tolist() if known.ndim == 2 else [known.tolist()] * len(pairs)
-    return [_body_axes(d, k) for d, k in zip(pairs, kb, strict=True)]
-
-
-def _root_rates(
-    frames: list[tuple[list[float], list[float]]], h: float
-) -> tuple[FloatArray, FloatArray]:
-    """:func:`frame_rates` of the root frames (left, up) at ``t - h, t, t + h``.
+def _root_rates(frames: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`frame_rates` of the root frames ``(left, up)`` (3, 2, 3) at ``t - h, t, t + h``.
 
     With the axes :math:`c_k` (left, up, left x up) and :math:`\\mathrm{vee}(a b^T) =
     (b \\times a) / 2`: :math:`\\omega = \\sum_k c_k \\times (c_k^+ - c_k^-) / (4h)`,
-    :math:`\\alpha = \\sum_k c_k \\times (c_k^+ + c_k^-) / (2h^2)`, in plain floats (three
-    frames: cheaper than NumPy calls).
+    :math:`\\alpha = \\sum_k c_k \\times (c_k^+ + c_k^-) / (2h^2)`
+    (:func:`~hrcsafe.human._kernels.root_rates_kernel`).
     """
-    cols = []
-    for (lx, ly, lz), (ux, uy, uz) in frames:
-        cols.append(
-            ((lx, ly, lz), (ux, uy, uz), (ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux))
-        )
-    w, a = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-    for (mx, my, mz), (px, py, pz), (cx, cy, cz) in zip(cols[0], cols[2], cols[1], strict=True):
-        dx, dy, dz = px - mx, py - my, pz - mz
-        sx, sy, sz = px + mx, py + my, pz + mz
-        w[0] += cy * dz - cz * dy
-        w[1] += cz * dx - cx * dz
-        w[2] += cx * dy - cy * dx
-        a[0] += cy * sz - cz * sy
-        a[1] += cz * sx - cx * sz
-        a[2] += cx * sy - cy * sx
-    return np.array(w) * (0.25 / h), np.array(a) * (0.5 / (h * h))
+    out = np.empty((2, 3))
+    root_rates_kernel(frames, h, out)
+    return out[0], out[1]
 
 
 def bone_frames(
@@ -630,24 +503,28 @@ def _frames(
     v = check_joint_valid(valid, p)
     batch, n = p.shape[:-2], sk.n_joints
     p, v = p.reshape(-1, n, 3), v.reshape(-1, n)
-    tree = _tree(sk)
-    axes = _root_axes(p, v, tree)
-    flat, ok = p.reshape(len(p), -1).tolist(), v.tolist()
-    x: list[float] = []
-    y: list[float] = []
-    q: list[float] = []
-    defined: list[bool] = []
-    for b in range(len(p)):  # flat lists of floats: nothing for the garbage collector to scan
-        pose = _pose(flat[b], ok[b], tree, axes[b])
-        x += pose.x
-        y += pose.y
-        q += pose.q
-        defined += pose.defined
+    tree, b = _tree(sk), len(p)
+    x, y, q = np.empty((b, n, 3)), np.empty((b, n, 3)), np.empty((b, n, 4))
+    defined = np.empty((b, n), dtype=bool)
+    bone_frames_kernel(
+        p,
+        v,
+        tree.bones.index,
+        tree.bones.sign,
+        tree.root,
+        tree.axis_a,
+        tree.axis_b,
+        tree.axis_known,
+        x,
+        y,
+        q,
+        defined,
+    )
     return (
-        np.array(x).reshape(*batch, n, 3),
-        np.array(y).reshape(*batch, n, 3),
-        np.array(q).reshape(*batch, n, 4),
-        np.array(defined, dtype=bool).reshape(*batch, n),
+        x.reshape(*batch, n, 3),
+        y.reshape(*batch, n, 3),
+        q.reshape(*batch, n, 4),
+        defined.reshape(*batch, n),
     )
 
 
@@ -849,8 +726,7 @@ def state_from_kinematics(
         raise GeometryError(
             f"velocities {vel.shape} and accelerations {acc.shape} must match positions {p.shape}"
         )
-    refl = None if ref is None else ref.reshape(-1).tolist()
-    return _assemble_state(t, p, vel, acc, v, _tree(skeleton), refl, root_rates)
+    return _assemble_state(t, p, vel, acc, v, _tree(skeleton), ref, root_rates)
 
 
 def _assemble_state(
@@ -860,34 +736,24 @@ def _assemble_state(
     accelerations: FloatArray,
     valid: BoolArray,
     tree: _Tree,
-    sign_reference: list[float] | None,
+    sign_reference: FloatArray | None,
     root_rates: tuple[FloatArray, FloatArray] | None,
-    axes: tuple[list[float], list[float]] | None = None,
+    axes: FloatArray | None = None,
     start: _Pose | None = None,
-    steps: tuple[_Step, ...] | None = None,
+    bones: _Bones | None = None,
 ) -> HumanState:
-    """:func:`state_from_kinematics` for checked input (``sign_reference`` flattened to a list).
+    """:func:`state_from_kinematics` for checked input.
 
-    ``axes``: the root frame's axes, if known (:func:`_body_axes`); ``start``, ``steps``: as
-    for :func:`_pose`.
+    ``axes``: the root frame's axes (2, 3), if known (:func:`_root_axes`); ``start``,
+    ``bones``: as for :func:`_pose` (``start`` becomes the state's).
     """
     par, root = tree.par, tree.root
     if axes is None:
         axes = _root_axes(positions[None], valid, tree)[0]
     pose = _pose(
-        positions.reshape(-1).tolist(),
-        valid.tolist(),
-        tree,
-        axes,
-        velocities.reshape(-1).tolist(),
-        accelerations.reshape(-1).tolist(),
-        sign_reference,
-        start,
-        steps,
+        positions, valid, tree, axes, velocities, accelerations, sign_reference, start, bones
     )
-    n = len(valid)
-    omega = np.array(pose.omega).reshape(n, 3)
-    alpha = np.array(pose.alpha).reshape(n, 3)
+    omega, alpha = pose.omega, pose.alpha
     if valid[root]:
         omega[root], alpha[root] = (0.0, 0.0) if root_rates is None else root_rates
     if valid.all():
@@ -901,7 +767,7 @@ def _assemble_state(
         positions=p,
         velocities=v,
         accelerations=a,
-        quaternions=np.array(pose.q).reshape(n, 4),
+        quaternions=pose.q,
         omega=omega,
         alpha=alpha,
         joint_valid=valid & valid.take(par),
@@ -929,11 +795,10 @@ class _PartlyMoving:
         self._tree = tree = _tree(skeleton)
         self._valid = np.ones(skeleton.n_joints, dtype=bool)
         self._axes = _root_axes(rest[None], self._valid, tree)[0]
-        self._steps = tree.moved(set(moving))
-        self._reference = bone_orientations(rest, skeleton).reshape(-1).tolist()
-        zero = [0.0] * rest.size
-        p, v = rest.reshape(-1).tolist(), self._valid.tolist()
-        self._rest = _pose(p, v, tree, self._axes, zero, zero, self._reference)
+        self._bones = tree.moved(set(moving))
+        self._reference = bone_orientations(rest, skeleton)
+        zero = np.zeros_like(rest)
+        self._rest = _pose(rest, self._valid, tree, self._axes, zero, zero, self._reference)
 
     def state(
         self, t: float, positions: FloatArray, velocities: FloatArray, accelerations: FloatArray
@@ -951,7 +816,7 @@ class _PartlyMoving:
             None,
             self._axes,
             self._rest.copy(),
-            self._steps,
+            self._bones,
         )
 
 
@@ -974,8 +839,9 @@ class SampledMotion:
 
     The splines are kept as one table of cubic coefficients per sample interval (192 bytes per
     joint and interval of a stretch), so that :meth:`state` and :meth:`positions` evaluate all
-    joints at once: about 100 us and 17 us per call for the Vicon recordings (against some 1 ms
-    and 60 us for one spline object per stretch).  The positions are those of the per-stretch
+    joints at once (:func:`~hrcsafe.human._kernels.cubics_kernel`): about 22 us and 7 us per
+    call for the Vicon recordings (against some 1 ms and 60 us for one spline object per
+    stretch).  The positions are those of the per-stretch
     :class:`scipy.interpolate.CubicSpline` bit for bit.
 
     Parameters
@@ -1059,13 +925,13 @@ class SampledMotion:
         self._cover = cover
         self._bounds = np.asarray(bounds, dtype=np.int64)
         # (8, intervals, 3): c0..c3 of c0 s^3 + c1 s^2 + c2 s + c3, then 3 c0, 6 c0, 2 c1, 2 c1
-        # for the derivatives (contiguous: take() would copy the whole table each call otherwise)
+        # for the derivatives (contiguous, for the kernel's reads)
         c = np.concatenate(coefs, axis=1)
         c = np.concatenate([c, 3.0 * c[:1], 6.0 * c[:1], 2.0 * c[1:2], 2.0 * c[1:2]])
         self._coefs = np.ascontiguousarray(c)
         # sign reference: the sampled poses' quaternions, made continuous in time
         quats = bone_orientations(np.where(v[..., None], p, np.nan), sk, v)
-        self._sample_quats: list[list[float]] = quats.reshape(len(t), -1).tolist()
+        self._sample_quats: FloatArray = quats  # (T, J, 4)
 
     def _fit(self, t: FloatArray, y: FloatArray) -> FloatArray:
         """Cubic coefficients ``(4, len(t) - 1, 3)`` in ``s = t - t_i`` on each sample interval.
@@ -1109,25 +975,30 @@ class SampledMotion:
     def _evaluate(
         self, stretches: IntArray, ts: list[float], mid: int | None
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The joints' cubics at times ``ts`` [s], extrapolated beyond their stretches' ends.
+        """The joints' cubics at times ``ts`` [s], extrapolated beyond their stretches' ends
+        (:func:`~hrcsafe.human._kernels.cubics_kernel`).
 
         Returns the positions ``(J, len(ts), 3)`` [m] at ``ts`` (bit for bit those of
         :class:`scipy.interpolate.CubicSpline`) and the velocities and accelerations ``(J, 3)``
-        at ``ts[mid]`` (empty for ``mid=None``); garbage for joints without a stretch.
+        at ``ts[mid]`` (the positions at ``ts[0]`` for ``mid=None``); garbage for joints
+        without a stretch.
         """
-        first, last, offset = self._bounds.take(stretches, 0).T
-        tl, end = self._time_list, max(len(self._time_list) - 2, 0)
-        i = np.array([min(max(bisect_right(tl, tk) - 1, 0), end) for tk in ts])  # _interval
-        i = np.minimum(np.maximum(i, first[:, None]), last[:, None])  # (J, n): in the stretch
-        c = self._coefs.take(i + offset[:, None], 1)  # (8, J, n, 3)
-        s = (np.array(ts) - self.times.take(i))[..., None]
-        s2 = s * s
-        pos = ((c[3] + c[2] * s) + c[1] * s2) + c[0] * (s2 * s)
-        if mid is None:
-            return pos, pos[:, 0], pos[:, 0]
-        c, s = c[:, :, mid], s[:, mid]
-        va = c[4:6] * s + c[6:]  # 3 c0 s + 2 c1 and the acceleration 6 c0 s + 2 c1
-        return pos, va[0] * s + c[2], va[1]
+        n = len(stretches)
+        pos = np.empty((n, len(ts), 3))
+        rates = mid is not None
+        vel, acc = (np.empty((n, 3)), np.empty((n, 3))) if rates else (_NO_VECTORS, _NO_VECTORS)
+        cubics_kernel(
+            self._coefs,
+            self.times,
+            self._bounds,
+            stretches,
+            np.array(ts),
+            -1 if mid is None else mid,
+            pos,
+            vel,
+            acc,
+        )
+        return (pos, vel, acc) if rates else (pos, pos[:, 0], pos[:, 0])
 
     def positions(self, t: float) -> tuple[FloatArray, BoolArray]:
         """Joint positions ``(J, 3)`` [m] at ``t`` (held outside the samples) and validity.
