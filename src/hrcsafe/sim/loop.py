@@ -301,28 +301,26 @@ def simulate(
         )
         sim.advance(nxt - k, dt, log_q[k:nxt], log_qd[k:nxt])
         k = nxt
-    # the ground truth after each step, evaluated for all steps at once (never fed back)
+    # score the whole run at once: the ground truth after each step, evaluated for all steps
+    # in one call (never fed back into control)
     truth = percept.truth_many(log_t + dt)
-    # score the whole run at once from the stored ground truth (never fed back into control)
     if truth is not None and n_steps:
-        idx = np.arange(n_steps)
         pos, valid = truth
-        ra_all, rb_all = robot.capsules_at_many(log_q[idx])
+        ra_all, rb_all = robot.capsules_at_many(log_q)
         hv_all = valid[:, skeleton.capsule_proximal] & valid[:, skeleton.capsule_distal]
         hv3 = hv_all[..., None]
         ha_all = np.where(hv3, pos[:, skeleton.capsule_proximal], 0.0)
         hb_all = np.where(hv3, pos[:, skeleton.capsule_distal], 0.0)
         d_all, ri, hj = min_capsule_distances(ra_all, rb_all, rr, ha_all, hb_all, hr, hv_all)
-        log_sep[idx] = d_all
+        log_sep[:] = d_all
         close = (ri >= 0) & (d_all < 0.3)
         np.add.at(closest_counts, ri[close], 1)
         for c in np.flatnonzero(d_all <= 0.0):
-            kk = idx[c]
             sep = Separation(float(d_all[c]), int(ri[c]), int(hj[c]))
             speed_toward = robot_toward_human(
                 robot,
-                log_q[kk],
-                log_qd[kk],
+                log_q[c],
+                log_qd[c],
                 ra_all[c],
                 rb_all[c],
                 ha_all[c],
