@@ -13,15 +13,27 @@ UPPER = np.array([1.0, 2.0, 0.5, 3.0, 3.0, 3.0])
 QD_LIMIT = np.array([3.0, 3.0, 1.0, 3.0, 3.0, 0.5])
 
 
+def _numpy_step(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, dt: float):
+    """The NumPy form of one step that the kernel replaced (the reference)."""
+    qd = np.clip(qd + qdd * dt, -QD_LIMIT, QD_LIMIT)
+    q = q + qd * dt
+    hit = (q < LOWER) | (q > UPPER)
+    if hit.any():
+        q = np.clip(q, LOWER, UPPER)
+        qd = np.where(hit, 0.0, qd)
+    return q, qd
+
+
 def _robot() -> SimulatedRobot:
     return SimulatedRobot([0.9, 0.0, -0.45, 0.1, 0.0, 0.0], LOWER, UPPER, QD_LIMIT)
 
 
 def test_advance_equals_integrate_through_limits() -> None:
     """Random commands drive joints into their speed and position limits; the compiled
-    ``advance`` must give exactly the states of ``integrate`` step by step."""
+    ``advance`` must give exactly the states of the NumPy step, and ``integrate`` the same."""
     rng = np.random.default_rng(3)
     a, b = _robot(), _robot()
+    q, qd = a.q.copy(), a.qd.copy()
     dt = 1e-3
     at_limit = np.zeros(6, dtype=bool)
     for _ in range(60):
@@ -33,12 +45,15 @@ def test_advance_equals_integrate_through_limits() -> None:
         q_out, qd_out = np.empty((n, 6)), np.empty((n, 6))
         a.advance(n, dt, q_out, qd_out)
         for k in range(n):
+            q, qd = _numpy_step(q, qd, qdd, dt)
             b.integrate(dt)
-            np.testing.assert_array_equal(q_out[k], b.q)
-            np.testing.assert_array_equal(qd_out[k], b.qd)
-            at_limit |= (b.q == LOWER) | (b.q == UPPER)
-        np.testing.assert_array_equal(a.q, b.q)
-        np.testing.assert_array_equal(a.qd, b.qd)
+            np.testing.assert_array_equal(q_out[k], q)
+            np.testing.assert_array_equal(qd_out[k], qd)
+            np.testing.assert_array_equal(b.q, q)
+            np.testing.assert_array_equal(b.qd, qd)
+            at_limit |= (q == LOWER) | (q == UPPER)
+        np.testing.assert_array_equal(a.q, q)
+        np.testing.assert_array_equal(a.qd, qd)
     assert at_limit.any()  # the test did reach a position limit
 
 

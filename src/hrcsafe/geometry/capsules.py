@@ -11,9 +11,10 @@ exactly and without per-element Python branches: Ericson's case distinctions are
 safe denominators and clamps that give the right answer in every case (see :func:`_solve_st`
 and ``docs/geometry.md``).
 
-:func:`capsule_pair_distances` and :func:`segment_hits_capsules` run every control cycle and every
-camera frame: their pair loops are compiled kernels (:mod:`hrcsafe.geometry._kernels`, the same
-formulas per pair; about 3 us for 6 x 12 capsules instead of 40 us of NumPy calls), and the
+:func:`capsule_pair_distances` runs every control cycle, :func:`segment_hits_capsules` on every
+line-of-sight query (the simulated cameras use the fused ``line_of_sight_kernel``): their pair
+loops are compiled kernels (:mod:`hrcsafe.geometry._kernels`, the same formulas per pair; about
+3 us for 6 x 12 capsules instead of 40 us of NumPy calls), and the
 values are validated once, on the result.  The broadcasting functions
 (:func:`closest_point_on_segment`, :func:`closest_points_segment_segment`) stay in NumPy.
 """

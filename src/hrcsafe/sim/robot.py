@@ -92,18 +92,15 @@ class SimulatedRobot:
         self._active = self._pending
 
     def integrate(self, dt: float) -> None:
-        """Advance the joints by ``dt`` [s] under the active command."""
-        qd = np.clip(self.qd + self._active * dt, -self.qd_limit, self.qd_limit)
-        q = self.q + qd * dt
-        hit = (q < self.q_lower) | (q > self.q_upper)
-        if hit.any():
-            q = np.clip(q, self.q_lower, self.q_upper)
-            qd = np.where(hit, 0.0, qd)
-        self.q, self.qd = q, qd
+        """Advance the joints by one step of ``dt`` [s] under the active command."""
+        self.advance(1, dt, np.empty((1, self.q.shape[0])), np.empty((1, self.q.shape[0])))
 
     def advance(self, n: int, dt: float, q_out: FloatArray, qd_out: FloatArray) -> None:
-        """Advance ``n`` steps of ``dt`` [s] under the active command, as ``n`` calls of
-        :meth:`integrate` (the same numbers bit for bit) but in one compiled call.
+        """Advance ``n`` steps of ``dt`` [s] under the active command, in one compiled call.
+
+        Per step and joint (semi-implicit Euler):
+        ``qd = clip(qd + qdd dt, -qd_limit, qd_limit)``, ``q = q + qd dt``; a joint beyond its
+        position limits is clamped there and stopped.
 
         Parameters
         ----------
