@@ -611,7 +611,9 @@ def run_bench(quick: bool = False, progress: ProgressFn | None = None) -> dict[s
             import cvxpy  # noqa: F401  (optional: the reference only)
         except ImportError:
             res["cvxpy_qp_us"] = None
-            res["cvxpy_solver"] = "cvxpy not installed"
+            res["cvxpy_solver"] = (
+                "cvxpy not installed: pip install 'hrcsafe[bench]' for the CVXPY comparison"
+            )
             res["speedup_vs_cvxpy"] = None
             res["speedup_vs_cvxpy_qp"] = None
         else:

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from hrcsafe.control._kernels import log3_kernel
 from hrcsafe.control.barriers import BarrierBuilder, reference_rows
-from hrcsafe.control.kernels import log3_kernel
 from hrcsafe.geometry import capsules as C
 from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.skeleton import default_skeleton
@@ -166,8 +164,8 @@ def test_barrier_rows_match_numpy(ur5: RobotModel, barrier: str, point: str) -> 
         kin = ur5.kinematics(q, qd)
         human = _random_person(rng, kin.capsule_b[3] + rng.normal(0, 0.3, 3), invalid=k % 4)
         got, want = builder.rows(kin, human), reference_rows(builder, kin, human)
-        for f in dataclasses.fields(got):
-            _close(getattr(got, f.name), getattr(want, f.name))
+        for name in got._fields:
+            _close(getattr(got, name), getattr(want, name))
 
 
 def test_several_people_take_the_closest_capsule_of_anybody(ur5: RobotModel) -> None:

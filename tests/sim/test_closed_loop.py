@@ -47,8 +47,7 @@ def test_removing_the_barrier_rows_brings_the_contact_back(demo, monkeypatch) ->
 
     def no_rows(self, kin, human) -> BarrierRows:
         r = original(self, kin, human)
-        return dataclasses.replace(
-            r,
+        return r._replace(
             A=np.zeros((0, r.A.shape[1])),
             upper=np.zeros(0),
             links=r.links[:0],

@@ -25,7 +25,7 @@ Two barriers turn this into one linear row in the joint accelerations (eq. 14 wi
 The derivations are in ``docs/derivations.md``.  The functions of this module are vectorised
 over links in NumPy; :meth:`BarrierBuilder.rows`, which runs every control cycle, computes the
 same formulas for all links in one compiled kernel
-(:func:`hrcsafe.control.kernels.barrier_rows_kernel`).
+(:func:`hrcsafe.control._kernels.barrier_rows_kernel`).
 
 Several people: a :class:`~hrcsafe.human.state.HumanState` may stack the joints of ``P`` people
 (``P * J`` joints, each person's in skeleton order).  Eq. 8 then takes the closest capsule over
@@ -35,14 +35,12 @@ still one row per link.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe._fastinit import fast_frozen_init
-from hrcsafe.control import kernels
+from hrcsafe.control import _kernels as kernels
 from hrcsafe.errors import GeometryError
 from hrcsafe.geometry.capsules import capsule_pair_distances, closest_point_on_segment
 from hrcsafe.human.skeleton import Skeleton
@@ -165,9 +163,7 @@ def hocbf_cartesian_terms(
     return g.normal, e
 
 
-@fast_frozen_init
-@dataclass(frozen=True, eq=False)
-class BarrierRows:
+class BarrierRows(NamedTuple):
     """Barrier constraints :math:`A\\,\\ddot q \\le u` for the QP, one row per barrier link.
 
     Attributes

@@ -9,7 +9,7 @@ also scale the rate itself (speed and separation monitoring does).
 
 :meth:`NominalTracker.update` runs every control cycle: scalars stay Python floats, and the
 reference of a :class:`~hrcsafe.control.trajectory.CartesianPath` and the PD law are one compiled
-kernel call (:func:`hrcsafe.control.kernels.reference_pd_kernel`, the interpolation of
+kernel call (:func:`hrcsafe.control._kernels.reference_pd_kernel`, the interpolation of
 ``CartesianPath.reference`` in the path's table; checked against ``reference`` itself when the
 tracker is built, and not used if they differ).
 """
@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.control.kernels import reference_pd_kernel
+from hrcsafe.control._kernels import reference_pd_kernel
 from hrcsafe.control.pd import pd_acceleration
 from hrcsafe.control.trajectory import CartesianPath, Reference
 from hrcsafe.robot.model import RobotKinematics

@@ -27,15 +27,13 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe._fastinit import fast_frozen_init
+from hrcsafe.control._kernels import human_is_finite
 from hrcsafe.control.barriers import BarrierBuilder, BarrierRows
-from hrcsafe.control.kernels import human_is_finite
 from hrcsafe.control.nominal import NominalTracker
 from hrcsafe.control.qp import QPProblem, assemble_cycle
 from hrcsafe.control.solver import QPSolution, make_solver
@@ -51,9 +49,7 @@ Mode = Literal["qp", "fallback", "brake"]
 log = logging.getLogger("hrcsafe.control")
 
 
-@fast_frozen_init
-@dataclass(frozen=True, eq=False)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """What one safety cycle commands and why.
 
     Attributes

@@ -7,7 +7,7 @@ The first three rows act on the position; the last three on the orientation erro
 :math:`\\log(R_{ref} R^T)` (a rotation vector in the world frame) and the angular velocity.  The
 reference acceleration is added only when ``feedforward`` is on (the paper's law has none).
 
-Both functions are compiled kernels (:func:`hrcsafe.control.kernels.pd_kernel`, with a port of
+Both functions are compiled kernels (:func:`hrcsafe.control._kernels.pd_kernel`, with a port of
 Pinocchio's ``log3`` that agrees with it to rounding).
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.control.kernels import log3_kernel, pd_kernel
+from hrcsafe.control._kernels import log3_kernel, pd_kernel
 from hrcsafe.control.trajectory import Reference
 
 FloatArray = NDArray[np.float64]

@@ -13,25 +13,22 @@ In the solver's form :math:`\\tfrac12 x^T H x + f^T x`, with
 bounds are simple bounds ``lb <= x <= ub``; the barriers give general rows ``A x <= upper``.
 Building and solving are separate so that a problem can be inspected, saved and re-solved with
 another solver.  :func:`assemble_cycle` is the safety cycle's path: the same cost and bounds
-from one compiled kernel call (:func:`hrcsafe.control.kernels.qp_terms_kernel`).
+from one compiled kernel call (:func:`hrcsafe.control._kernels.qp_terms_kernel`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe._fastinit import fast_frozen_init
-from hrcsafe.control.kernels import qp_terms_kernel
+from hrcsafe.control._kernels import qp_terms_kernel
 
 FloatArray = NDArray[np.float64]
 
 
-@fast_frozen_init
-@dataclass(frozen=True, eq=False)
-class QPProblem:
+class QPProblem(NamedTuple):
     """A convex QP ``min 0.5 x'Hx + f'x  s.t.  lb <= x <= ub,  A x <= upper``.
 
     Attributes

@@ -7,22 +7,20 @@ so they are not offered as defaults (any qpsolvers name still works for comparis
 
 Every solution checks itself: the largest constraint violation and the KKT stationarity residual
 :math:`\\|Hx + f + \\nabla\\text{constraints}^T\\lambda\\|_\\infty` are part of the result
-(computed in one compiled kernel, :func:`hrcsafe.control.kernels.finish_kernel`, for about a
+(computed in one compiled kernel, :func:`hrcsafe.control._kernels.finish_kernel`, for about a
 microsecond).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import daqp
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe._fastinit import fast_frozen_init
-from hrcsafe.control.kernels import finish_kernel, pack_bounds
+from hrcsafe.control._kernels import finish_kernel, pack_bounds
 from hrcsafe.control.qp import QPProblem
 from hrcsafe.errors import SolverError
 
@@ -36,9 +34,7 @@ ACTIVE_TOL = 1e-7
 ROW_ACTIVE_TOL = 1e-6
 
 
-@fast_frozen_init
-@dataclass(frozen=True, eq=False)
-class QPSolution:
+class QPSolution(NamedTuple):
     """The result of one QP solve.
 
     Attributes

@@ -20,9 +20,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 from numba import boolean, float64, int64, types, void
+
+from hrcsafe._jit import helper, kernel
 
 #: Squared length [m^2] below which a segment is treated as a point (length < 1e-10 m).
 ZERO_LENGTH_SQ = 1e-20
@@ -40,7 +41,7 @@ _F3 = float64[:, :, :]
 _B2 = boolean[:, :]
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def clip01(x: float) -> float:
     """``x`` clamped to [0, 1]; ``nan`` stays ``nan`` (as :func:`numpy.clip`)."""
     if x < 0.0:
@@ -50,7 +51,7 @@ def clip01(x: float) -> float:
     return x
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def segment_params(
     p0x: float,
     p0y: float,
@@ -89,7 +90,7 @@ def segment_params(
     return s, t
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _unit_perpendicular(vx: float, vy: float, vz: float) -> tuple[float, float, float]:
     """A unit vector perpendicular to ``v`` (zero when ``v`` is zero): ``v x e_k`` normalised,
     ``k`` the axis of the smallest ``|v_k|`` (the first one on ties)."""
@@ -106,7 +107,7 @@ def _unit_perpendicular(vx: float, vy: float, vz: float) -> tuple[float, float, 
     return wx, wy, wz
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def fallback_normal(
     d1x: float, d1y: float, d1z: float, d2x: float, d2y: float, d2z: float
 ) -> tuple[float, float, float]:
@@ -131,10 +132,7 @@ def fallback_normal(
     return 0.0, 0.0, 1.0
 
 
-@nb.njit(
-    boolean(_R2, _R2, _R1, _R2, _R2, _R1, _RB1, _F2, _F2, _F2, _F3, _F3, _F3),
-    cache=True,
-)
+@kernel(boolean(_R2, _R2, _R1, _R2, _R2, _R1, _RB1, _F2, _F2, _F2, _F3, _F3, _F3))
 def capsule_pairs_kernel(ra, rb, rr, ha, hb, hr, valid, dist, s_out, t_out, p_out, q_out, n_out):
     """All robot-human capsule pairs: distance, parameters, closest points and normals.
 
@@ -181,7 +179,7 @@ def capsule_pairs_kernel(ra, rb, rr, ha, hb, hr, valid, dist, s_out, t_out, p_ou
     return finite
 
 
-@nb.njit(void(_R2, _R2, _R2, _R2, _R1, _B2), cache=True)
+@kernel(void(_R2, _R2, _R2, _R2, _R1, _B2))
 def segments_hit_kernel(p0, p1, a, b, r, out):
     """``out[k, c]``: the axis distance of segment ``p0[k] -> p1[k]`` to capsule ``c`` is
     smaller than its radius ``r[c]``."""
@@ -198,10 +196,7 @@ def segments_hit_kernel(p0, p1, a, b, r, out):
             out[k, c] = math.sqrt(dx * dx + dy * dy + dz * dz) < r[c]
 
 
-@nb.njit(
-    float64(_R2, _R2, _R1, _R2, _R2, _R1, _RB1, int64[:]),
-    cache=True,
-)
+@kernel(float64(_R2, _R2, _R1, _R2, _R2, _R1, _RB1, int64[:]))
 def min_pair_distance(ra, rb, rr, ha, hb, hr, valid, which):
     """Smallest capsule-capsule distance [m] over all robot capsules and valid human capsules.
 
@@ -235,7 +230,7 @@ def min_pair_distance(ra, rb, rr, ha, hb, hr, valid, which):
     return best
 
 
-@nb.njit(
+@kernel(
     void(
         types.Array(float64, 3, "A", readonly=True),
         types.Array(float64, 3, "A", readonly=True),
@@ -246,8 +241,7 @@ def min_pair_distance(ra, rb, rr, ha, hb, hr, valid, which):
         types.Array(boolean, 2, "A", readonly=True),
         float64[:],
         int64[:, :],
-    ),
-    cache=True,
+    )
 )
 def min_pair_distance_batch(ra, rb, rr, ha, hb, hr, valid, dist, which):
     """:func:`min_pair_distance` for ``K`` instants at once: ``ra, rb`` (K, n, 3), ``ha, hb``
@@ -264,7 +258,7 @@ def min_pair_distance_batch(ra, rb, rr, ha, hb, hr, valid, dist, which):
 BOUNDING_MARGIN = 1e-9
 
 
-@nb.njit(
+@kernel(
     int64(
         _R1,
         _R2,
@@ -277,8 +271,7 @@ BOUNDING_MARGIN = 1e-9
         _R2,
         _R1,
         boolean[:],
-    ),
-    cache=True,
+    )
 )
 def line_of_sight_kernel(origin, points, valid, proximal, distal, radius, own, ra, rb, rr, out):
     """Line-of-sight visibility of the valid joints of a skeleton from ``origin``.
@@ -388,7 +381,7 @@ def line_of_sight_kernel(origin, points, valid, proximal, distal, radius, own, r
     return n_visible
 
 
-@nb.njit(void(_R2, _R2, _RB1, _R2, _R1, _R1, _R2, _R2, _F2, _F2), cache=True)
+@kernel(void(_R2, _R2, _RB1, _R2, _R1, _R1, _R2, _R2, _F2, _F2))
 def transform_rows_kernel(points, quats, mask, rot, trans, quat, dp, dq, p_out, q_out):
     """Points and orientations of the rows in ``mask`` in another frame, perturbed.
 

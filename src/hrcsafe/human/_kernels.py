@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 from numba import boolean, float64, int64, types, void
+
+from hrcsafe._jit import helper, kernel
 
 _R1 = types.Array(float64, 1, "A", readonly=True)
 _R3 = types.Array(float64, 3, "A", readonly=True)
@@ -28,7 +29,7 @@ _RB2 = types.Array(boolean, 2, "A", readonly=True)
 _RI1 = types.Array(int64, 1, "A", readonly=True)
 
 
-@nb.njit(int64(_R3, _RB2, _RI1, _R1, float64, float64[:, :, :]), cache=True)
+@kernel(int64(_R3, _RB2, _RI1, _R1, float64, float64[:, :, :]))
 def correct_bones_kernel(p, valid, parents, ref, epsilon, out):
     """Skeleton Bones on a batch ``p`` (B, J, 3) [m]; writes ``out`` and returns the number of
     bones corrected.
@@ -95,7 +96,7 @@ MIN_BONE_LENGTH = 1e-9
 PLANE_FALLBACK_WEIGHT = 0.25
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def _perp_unit(vx, vy, vz, ux, uy, uz):
     """The component of ``v`` perpendicular to the unit vector ``u``, normalised (zero if not
     longer than MIN_BONE_LENGTH), and its length: four floats."""
@@ -107,7 +108,7 @@ def _perp_unit(vx, vy, vz, ux, uy, uz):
     return 0.0, 0.0, 0.0, n
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def _quat(m00, m10, m20, m01, m11, m21, m02, m12, m22, reference, j):
     """Quaternion (w, x, y, z) of the rotation matrix with columns ``(m00, m10, m20)``, ...
 
@@ -135,7 +136,7 @@ def _quat(m00, m10, m20, m01, m11, m21, m02, m12, m22, reference, j):
     return w * s, a * s, b * s, c * s
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def _axis_pair(p, valid, axis_a, axis_b, axis_known, k):
     """``(usable, ux, uy, uz)``: the unit vector of ``p[axis_a[k]] - p[axis_b[k]]``, usable
     where ``axis_known[k]``, both joints are valid and the length is finite and above
@@ -149,7 +150,7 @@ def _axis_pair(p, valid, axis_a, axis_b, axis_known, k):
     return False, 0.0, 0.0, 0.0
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def _body_axes(p, valid, axis_a, axis_b, axis_known):
     """Root frame axes ``(left, up)`` (two 3-tuples, orthonormal) of one pose ``p`` (J, 3).
 
@@ -173,7 +174,7 @@ def _body_axes(p, valid, axis_a, axis_b, axis_known):
     return (lx, ly, lz), (yx, yy, yz)
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def _pose_root(valid, root, left, up, reference, x, y, q, defined, omega, alpha):
     """Start a pose: every bone undefined (x, y zero, the identity quaternion, NaN rates where
     ``omega`` and ``alpha`` are not empty), then the root's frame ``(left, up)``."""
@@ -197,7 +198,7 @@ def _pose_root(valid, root, left, up, reference, x, y, q, defined, omega, alpha)
         q[root, 0] = -1.0
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def _pose_walk(
     p, valid, steps, signs, left, up, vel, acc, reference, x, y, q, defined, omega, alpha
 ):
@@ -283,9 +284,8 @@ def _pose_walk(
         q[j, 0], q[j, 1], q[j, 2], q[j, 3] = qw, qx, qy, qz
 
 
-@nb.njit(
-    void(_R2, _RB1, _RI2, _R1, int64, boolean, _R2, _R2, _R2, _R2, _F2, _F2, _F2, _B1, _F2, _F2),
-    cache=True,
+@kernel(
+    void(_R2, _RB1, _RI2, _R1, int64, boolean, _R2, _R2, _R2, _R2, _F2, _F2, _F2, _B1, _F2, _F2)
 )
 def bone_pose_kernel(
     p, valid, steps, signs, root, fresh, axes, vel, acc, reference, x, y, q, defined, omega, alpha
@@ -334,7 +334,7 @@ def bone_pose_kernel(
     )
 
 
-@nb.njit(void(_R3, _RB2, _RI2, _R1, int64, _RI1, _RI1, _RB1, _F3, _F3, _F3, _B2), cache=True)
+@kernel(void(_R3, _RB2, _RI2, _R1, int64, _RI1, _RI1, _RB1, _F3, _F3, _F3, _B2))
 def bone_frames_kernel(p, valid, steps, signs, root, axis_a, axis_b, axis_known, x, y, q, defined):
     """:func:`bone_pose_kernel` (fresh, without rates or reference) of each pose of a batch
     ``p`` (B, J, 3), ``valid`` (B, J), with its root frame from :func:`_body_axes`; outputs
@@ -351,7 +351,7 @@ def bone_frames_kernel(p, valid, steps, signs, root, axis_a, axis_b, axis_known,
         )  # fmt: skip
 
 
-@nb.njit(void(_R3, _RB2, _RI1, _RI1, _RB1, _F3), cache=True)
+@kernel(void(_R3, _RB2, _RI1, _RI1, _RB1, _F3))
 def body_axes_kernel(p, valid, axis_a, axis_b, axis_known, out):
     """:func:`_body_axes` of each pose of ``p`` (B, J, 3) into ``out`` (B, 2, 3) (rows left,
     up); ``valid`` is (B, J), or (1, J) for all the poses."""
@@ -363,7 +363,7 @@ def body_axes_kernel(p, valid, axis_a, axis_b, axis_known, out):
             out[b, 1, k] = up[k]
 
 
-@nb.njit(void(_R3, float64, _F2), cache=True)
+@kernel(void(_R3, float64, _F2))
 def root_rates_kernel(axes, h, out):
     """Angular velocity (``out[0]``) and acceleration (``out[1]``) of the root frame from its
     axes ``(left, up)`` (3, 2, 3) at ``t - h``, ``t``, ``t + h``.
@@ -404,7 +404,7 @@ def root_rates_kernel(axes, h, out):
 # --------------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def _bisect_right(a, x):
     """:func:`bisect.bisect_right` of ``x`` in the sorted ``a`` (the same algorithm)."""
     lo, hi = 0, a.shape[0]
@@ -417,7 +417,7 @@ def _bisect_right(a, x):
     return lo
 
 
-@nb.njit(void(_R3, _R1, _RI2, _RI1, _R1, int64, _F3, _F2, _F2), cache=True)
+@kernel(void(_R3, _R1, _RI2, _RI1, _R1, int64, _F3, _F2, _F2))
 def cubics_kernel(coefs, times, bounds, stretches, ts, mid, pos, vel, acc):
     """Each joint's cubic at the times ``ts`` (n,) [s]: ``pos`` (J, n, 3) and, unless ``mid``
     is -1, the velocities and accelerations ``vel``, ``acc`` (J, 3) at ``ts[mid]``.

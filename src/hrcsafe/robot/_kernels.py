@@ -15,8 +15,9 @@ local frame.
 
 from __future__ import annotations
 
-import numba as nb
 from numba import boolean, float64, int64, types, void
+
+from hrcsafe._jit import helper, kernel
 
 _R1 = types.Array(float64, 1, "A", readonly=True)
 _R2 = types.Array(float64, 2, "A", readonly=True)
@@ -28,7 +29,7 @@ _F2 = float64[:, :]
 _F3 = float64[:, :, :]
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _rotate(placements, j, x0, x1, x2):
     """``R_j x`` for the rotation of placement ``j``, as three floats."""
     return (
@@ -38,13 +39,13 @@ def _rotate(placements, j, x0, x1, x2):
     )
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _cross(ax, ay, az, bx, by, bz):
     """``a x b`` as three floats."""
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _joint_motion(placements, velocities, accelerations, j):
     """World-frame ``(w, v, alpha, a_o)`` of joint ``j`` (each three floats): angular and
     origin velocity, angular acceleration and classical origin acceleration ``R a_l + w x v``."""
@@ -58,12 +59,11 @@ def _joint_motion(placements, velocities, accelerations, j):
     return w, v, alpha, (a[0] + wv[0], a[1] + wv[1], a[2] + wv[2])
 
 
-@nb.njit(
+@kernel(
     void(
         _R2, _R2, _R2, _R2, _RI1, _RB2, _R2, _R2, int64, _R2, _R1, _RB1,
         _F2, _F2, _F2, _F2, _F2, _F2, _F2, _F3, _F1, _F2, _F2, _F1,
-    ),
-    cache=True,
+    )
 )  # fmt: skip
 def kinematics_kernel(
     placements,
@@ -156,7 +156,7 @@ def kinematics_kernel(
         ee_drift[3 + r] = alpha[r]
 
 
-@nb.njit(void(_R2, _RI1, _R2, _R2, _F2, _F2), cache=True)
+@kernel(void(_R2, _RI1, _R2, _R2, _F2, _F2))
 def capsules_kernel(placements, joint_ids, a_local, b_local, capsule_a, capsule_b):
     """Capsule end points ``R a + o``, ``R b + o`` from the joint placements."""
     for k in range(joint_ids.shape[0]):

@@ -20,13 +20,12 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from hrcsafe._fastinit import fast_frozen_init
 from hrcsafe.errors import ConfigError, RobotModelError, UnreachableTargetError
 from hrcsafe.geometry.transforms import RigidTransform, cross, skew
 from hrcsafe.robot._kernels import capsules_kernel, kinematics_kernel
@@ -70,9 +69,7 @@ class CapsuleSet:
         return len(self.names)
 
 
-@fast_frozen_init
-@dataclass(frozen=True, eq=False)
-class RobotKinematics:
+class RobotKinematics(NamedTuple):
     """Kinematic quantities of the robot at one joint state (all in the robot base frame).
 
     Attributes

@@ -10,15 +10,16 @@ the same bit for bit.
 
 from __future__ import annotations
 
-import numba as nb
 from numba import float64, int64, types, void
+
+from hrcsafe._jit import kernel
 
 _R1 = types.Array(float64, 1, "A", readonly=True)
 _F1 = float64[:]
 _F2 = float64[:, :]
 
 
-@nb.njit(void(_F1, _F1, _R1, int64, float64, _R1, _R1, _R1, _F2, _F2), cache=True)
+@kernel(void(_F1, _F1, _R1, int64, float64, _R1, _R1, _R1, _F2, _F2))
 def integrate_steps(q, qd, qdd, n, dt, q_lower, q_upper, qd_limit, q_out, qd_out):
     """``n`` semi-implicit Euler steps of ``dt`` [s] under the acceleration ``qdd`` [rad/s^2].
 

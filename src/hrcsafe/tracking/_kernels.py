@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 from numba import boolean, float64, int64, types, void
+
+from hrcsafe._jit import helper, kernel
 
 _R1 = types.Array(float64, 1, "A", readonly=True)
 _R2 = types.Array(float64, 2, "A", readonly=True)
@@ -59,7 +60,7 @@ R_INI, R_ACC, R_GV, R_GA, R_GM, R_REJ, R_BOTH, R_ANY = range(8)
 _SMALL_ANGLE = 1e-3
 
 
-@nb.njit(boolean(_R2, _R2, _RB1, float64), cache=True)
+@kernel(boolean(_R2, _R2, _RB1, float64))
 def frame_values_ok(positions, quaternions, valid, tolerance):
     """The value checks of :func:`hrcsafe.tracking.frames.validate_frame`: valid joints have
     finite positions and quaternions of norm ``1 +- tolerance``."""
@@ -78,7 +79,7 @@ def frame_values_ok(positions, quaternions, valid, tolerance):
     return True
 
 
-@nb.njit(void(_R2, _R2, _RB1, _R2, _R1, _R2, _F2, _F2), cache=True)
+@kernel(void(_R2, _R2, _RB1, _R2, _R1, _R2, _F2, _F2))
 def measurement_kernel(positions, quaternions, valid, rot_t, trans, quat_t, out_p, out_q):
     """A camera frame in the base frame: ``p @ rot_t + trans`` and ``q @ quat_t`` renormalised,
     with placeholders (0, identity) for invalid joints (``TrackerBank._ingest``)."""
@@ -109,7 +110,7 @@ def measurement_kernel(positions, quaternions, valid, rot_t, trans, quat_t, out_
 # ------------------------------------------------------------------------------- helpers
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _normalise_quaternion(x):
     """``x[0:4] /= |x[0:4]|`` (``qekf.normalise_quaternions``)."""
     n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
@@ -117,7 +118,7 @@ def _normalise_quaternion(x):
         x[k] /= n
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _inverse(S, out, work, m):
     """Inverse of a small ``(m, m)`` matrix (Gauss-Jordan, partial pivoting) into ``out``
     (``m`` a literal at the call sites, for unrolled loops)."""
@@ -149,7 +150,7 @@ def _inverse(S, out, work, m):
                         out[r, j] -= f * out[c, j]
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _joseph(x, P, r, S_inv, R, K, KR, T, n, m):
     """Joseph-form update of one joint (``lkf.joseph_update``) with ``H = [I_m 0]``.
 
@@ -198,7 +199,7 @@ def _joseph(x, P, r, S_inv, R, K, KR, T, n, m):
             P[j, i] = v
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _lkf_predict(x, P, dt, q_rate, white_jerk, jerk_psd, T):
     """``lkf.predict`` of one joint: ``x = F x``, ``P = F P F^T + Q(dt)``."""
     d = dt
@@ -239,7 +240,7 @@ def _lkf_predict(x, P, dt, q_rate, white_jerk, jerk_psd, T):
             P[i, i] += dt * q_rate[i]
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _left_into(p, out):
     """:math:`L(p)` into ``out`` (4, 4): ``p ⊗ q = L(p) q``."""
     w, x, y, z = p[0], p[1], p[2], p[3]
@@ -249,7 +250,7 @@ def _left_into(p, out):
     out[3, 0], out[3, 1], out[3, 2], out[3, 3] = z, -y, x, w
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _right_into(q, out):
     """:math:`\\bar R(q)` into ``out`` (4, 4): ``p ⊗ q = \\bar R(q) p``."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -259,7 +260,7 @@ def _right_into(q, out):
     out[3, 0], out[3, 1], out[3, 2], out[3, 3] = z, y, -x, w
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _ekf_predict(x, P, dt, q_rate, dq, E, Rb, Fq, T):
     """``qekf.predict`` of one bone: ``x = f(x, dt)`` renormalised, ``P = F P F^T + Q(dt)``.
 
@@ -328,14 +329,13 @@ def _ekf_predict(x, P, dt, q_rate, dq, E, Rb, Fq, T):
         P[i, i] += dt * q_rate[i]
 
 
-@nb.njit(
+@kernel(
     void(
         _F2, _F3, _F2, _F3, _F1, _F2, _F2, _F1,
         _R2, _R2, _RB1, float64,
         _R2, _R2, _R1, _R1, _R1,
         _I2,
-    ),
-    cache=True,
+    )
 )  # fmt: skip
 def apply_frame(
     lx,
@@ -521,7 +521,7 @@ def apply_frame(
         counts[R_ANY, 0] += ini0 or ini1
 
 
-@nb.njit(boolean(_R2, _R2, _R1, _R2, float64, float64, _F2, _F2, boolean[:]), cache=True)
+@kernel(boolean(_R2, _R2, _R1, _R2, float64, float64, _F2, _F2, boolean[:]))
 def estimate_kernel(lx, ex, t_f, t_acc, t, timeout, xl, xe, joint_valid):
     """``TrackerBank.estimate``: every joint's mean extrapolated from its filter time to ``t``
     (``lkf.extrapolate``, ``qekf.extrapolate``) into ``xl`` (J, 9), ``xe`` (J, 10), and

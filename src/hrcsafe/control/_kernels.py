@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 from numba import boolean, float64, int64, types, void
 
+from hrcsafe._jit import helper, kernel
 from hrcsafe.geometry._kernels import ZERO_LENGTH_SQ, clip01, segment_params
 
 _R1 = types.Array(float64, 1, "A", readonly=True)
@@ -42,7 +42,7 @@ P_DS, P_A_E, P_B_E, P_GAMMA, P_K0, P_K1 = range(6)
 N_PARAMS = 6
 
 
-@nb.njit(boolean(_R2, _R2, _R2, _R2, _R2, _RB1), cache=True)
+@kernel(boolean(_R2, _R2, _R2, _R2, _R2, _RB1))
 def human_is_finite(positions, velocities, accelerations, omega, alpha, joint_valid):
     """:meth:`HumanState.is_finite`: every value of every valid joint is finite."""
     for i in range(joint_valid.shape[0]):
@@ -60,7 +60,7 @@ def human_is_finite(positions, velocities, accelerations, omega, alpha, joint_va
     return True
 
 
-@nb.njit(
+@kernel(
     int64(
         # robot: capsules, barrier links, radii, link motion, link Jacobians, joint velocity
         _R2, _R2, _RI1, _R1, _R2, _R2, _R2, _R2, _R3, _R1,
@@ -70,8 +70,7 @@ def human_is_finite(positions, velocities, accelerations, omega, alpha, joint_va
         int64, int64, _R1,
         # outputs
         _F2, _F1, _F1, _F1, _F1, _F1, _I1, _F2, _F2, _B1,
-    ),
-    cache=True,
+    )
 )  # fmt: skip
 def barrier_rows_kernel(
     capsule_a,
@@ -259,10 +258,7 @@ def barrier_rows_kernel(
     return ROWS_OK
 
 
-@nb.njit(
-    void(_R2, _R1, _R1, _R1, float64, float64, float64, float64, _F2, _F1, _F1, _F1),
-    cache=True,
-)
+@kernel(void(_R2, _R1, _R1, _R1, float64, float64, float64, float64, _F2, _F1, _F1, _F1))
 def qp_terms_kernel(jacobian, xdd_des, drift, qd, alpha, beta, dt, damping, H, f, lb, ub):
     """Cost and bounds of eq. 17 (:func:`hrcsafe.control.qp.assemble` and
     :func:`~hrcsafe.control.qp.joint_bounds`).
@@ -290,7 +286,7 @@ def qp_terms_kernel(jacobian, xdd_des, drift, qd, alpha, beta, dt, damping, H, f
         ub[a] = hi if (hi < alpha or math.isnan(hi)) else alpha
 
 
-@nb.njit(boolean(_R1, _R1, _R1, _F1, _F1, _I32), cache=True)
+@kernel(boolean(_R1, _R1, _R1, _F1, _F1, _I32))
 def pack_bounds(lb, ub, upper, bu, bl, sense):
     """DAQP's ``blower <= [x; A x] <= bupper`` (bounds first, rows unbounded below), and a reset
     ``sense``.  Returns ``False`` when a simple bound interval is empty (``lb > ub``)."""
@@ -309,9 +305,8 @@ def pack_bounds(lb, ub, upper, bu, bl, sense):
     return ok
 
 
-@nb.njit(
-    types.UniTuple(float64, 2)(_R2, _R1, _R1, _R1, _R2, _R1, _R1, _R1, float64, float64, _B1, _B1),
-    cache=True,
+@kernel(
+    types.UniTuple(float64, 2)(_R2, _R1, _R1, _R1, _R2, _R1, _R1, _R1, float64, float64, _B1, _B1)
 )
 def finish_kernel(H, f, lb, ub, A, upper, x, lam, bound_tol, row_tol, active_bounds, active_rows):
     """Checks of a solution (``solver._finish``): ``(max_violation, kkt_residual)`` and the
@@ -366,7 +361,7 @@ def finish_kernel(H, f, lb, ub, A, upper, x, lam, bound_tol, row_tol, active_bou
 # --------------------------------------------------------------------------- PD law (eq. 21)
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _theta_axis(i0, val, R):
     """Pinocchio's ``compute_theta_axis<i0>``: angle and unit axis of a rotation near pi from
     the largest diagonal term (``R`` a tuple of rows)."""
@@ -390,12 +385,12 @@ def _theta_axis(i0, val, R):
     return angle, x / norm, y / norm, z / norm
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _cross3(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@nb.njit(cache=True)
+@helper(inline=False)
 def log3(M):
     """Rotation vector ``(x, y, z)`` [rad] of a rotation matrix ``M`` (a tuple of its rows):
     Pinocchio's ``log3`` (``spatial/log.hxx``), with its renormalisation, Taylor branches and
@@ -438,14 +433,14 @@ def log3(M):
     return angle * x, angle * y, angle * z
 
 
-@nb.njit(void(_R2, _F1), cache=True)
+@kernel(void(_R2, _F1))
 def log3_kernel(R, out):
     """:func:`log3` of a ``(3, 3)`` array into ``out`` (3,)."""
     M = ((R[0, 0], R[0, 1], R[0, 2]), (R[1, 0], R[1, 1], R[1, 2]), (R[2, 0], R[2, 1], R[2, 2]))
     out[0], out[1], out[2] = log3(M)
 
 
-@nb.njit(cache=True, inline="always")
+@helper
 def _row_times_rt(A, r, B):
     """Row ``r`` of ``A @ B.T`` for ``(3, 3)`` arrays, as a tuple."""
     return (
@@ -455,7 +450,7 @@ def _row_times_rt(A, r, B):
     )
 
 
-@nb.njit(void(_R1, _R1, _R1, _R2, _R1, _R2, _R2, _R1, _R1, _R1, boolean, _F1), cache=True)
+@kernel(void(_R1, _R1, _R1, _R2, _R1, _R2, _R2, _R1, _R1, _R1, boolean, _F1))
 def pd_kernel(
     ref_position,
     ref_velocity,
@@ -497,10 +492,9 @@ def pd_kernel(
             out[r] += ref_acceleration[r]
 
 
-@nb.njit(
+@kernel(
     void(_R2, float64, float64, float64, float64, _R2, _R1, _R2, _R2, _R1, _R1, _R1, boolean,
-         _F1, _F1, _F1, _F1),
-    cache=True,
+         _F1, _F1, _F1, _F1)
 )  # fmt: skip
 def reference_pd_kernel(
     table,
