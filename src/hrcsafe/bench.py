@@ -196,7 +196,7 @@ def _demo_inputs(duration_s: float, robot_name: str = "ur5") -> _Demo:
     from hrcsafe.sim.loop import build_path, simulate
     from hrcsafe.sim.scenario import load_scenario
 
-    sc = dataclasses.replace(load_scenario("demo"), duration_s=duration_s)
+    sc = load_scenario("demo").with_changes(duration_s=duration_s)
     result = simulate(sc, "cbf", "default")
     log = result.log
     robot = RobotModel.load(robot_name)
@@ -427,7 +427,7 @@ def _camera_frames(n_cameras: int, duration_s: float) -> tuple[Any, list[Skeleto
 
     cams: list[dict[str, Any]] = [{"id": "main"}, {"id": "secondary"}, *_EXTRA_CAMERAS]
     tracking = {"mode": "cameras", "cameras": cams[:n_cameras]}
-    sc = dataclasses.replace(load_scenario("demo"), tracking=tracking)
+    sc = load_scenario("demo").with_changes(tracking=tracking)
     robot = RobotModel.load(sc.robot.name)
     skeleton = default_skeleton()
     _, q0 = build_path(sc, robot)
@@ -436,7 +436,7 @@ def _camera_frames(n_cameras: int, duration_s: float) -> tuple[Any, list[Skeleto
     chain = CameraPerception(motion, skeleton, robot, sc, cset.ds)
     chain.observe(0.0, q0)  # places the robot (the cameras' occlusion test) at its start pose
     frames: list[SkeletonFrame] = []
-    for k in range(1, round((duration_s + chain.setup.warmup_s) / 0.01) + 1):
+    for k in range(1, round((duration_s + chain.setup.spec.warmup_s) / 0.01) + 1):
         arrived: list[SkeletonFrame] = []
         for cam in chain.cameras:
             arrived.extend(cam.poll(0.01 * k))
@@ -487,11 +487,10 @@ def _sim_rtf(duration_s: float, rate_hz: float | None, runs: int = 1) -> float:
     from hrcsafe.sim.loop import simulate
     from hrcsafe.sim.scenario import load_scenario
 
-    sc = dataclasses.replace(load_scenario("demo"), duration_s=duration_s)
+    sc = load_scenario("demo").with_changes(duration_s=duration_s)
     if rate_hz is not None:
         period = 1.0 / rate_hz
-        sc = dataclasses.replace(
-            sc,
+        sc = sc.with_changes(
             controller={**sc.controller, "period": period},
             loop={**sc.loop, "bridge_period": min(0.008, period)},
         )
@@ -508,7 +507,7 @@ def _peak_memory(duration_s: float) -> dict[str, float]:
     from hrcsafe.sim.loop import simulate
     from hrcsafe.sim.scenario import load_scenario
 
-    sc = dataclasses.replace(load_scenario("demo"), duration_s=duration_s)
+    sc = load_scenario("demo").with_changes(duration_s=duration_s)
     gc.collect()
     tracemalloc.start()
     try:

@@ -43,6 +43,19 @@ class ConfigError(HrcsafeError, ValueError):
         self.expected = expected
         super().__init__(f"setting {key!r} = {value!r} is invalid: expected {expected}")
 
+    def rekeyed(self, old: str, new: str) -> ConfigError:
+        """The same error with the key prefix ``old`` replaced by ``new`` (a table read at
+        another place than its class's own section)."""
+        if old == new:
+            return self
+        if not old:
+            key = f"{new}.{self.key}"
+        elif self.key == old or self.key.startswith(old + ".") or self.key.startswith(old + "["):
+            key = new + self.key[len(old) :]
+        else:
+            return self
+        return type(self)(key, self.value, self.expected)
+
 
 class ScenarioError(ConfigError):
     """A scenario (TOML file or built-in name) cannot be found or read."""

@@ -19,10 +19,17 @@ mapping of overrides (a scenario's ``[controller]`` table), validating names, ty
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from typing import Any, Literal
 
+from hrcsafe.config import (
+    Settings,
+    choice,
+    flag,
+    from_table,
+    number,
+    numbers,
+)
 from hrcsafe.errors import ConfigError
 
 BarrierKind = Literal["paper", "hocbf"]
@@ -31,8 +38,11 @@ PRESETS = ("default", "paper")
 
 
 @dataclass(frozen=True)
-class ControllerSettings:
+class ControllerSettings(Settings):
     """Settings of the safety controller (Table 1, "Safety Optimizer" and "Cartesian Controller").
+
+    Every field is checked when the object is built (:mod:`hrcsafe.config`); the ranges are
+    in ``docs/scenarios.md``.
 
     Attributes
     ----------
@@ -84,28 +94,34 @@ class ControllerSettings:
         a third of it).
     """
 
-    barrier: BarrierKind = "hocbf"
-    control_point: ControlPointKind = "closest"
-    period: float = 0.002
-    alpha: float = 10.0
-    beta: float = 3.0
-    dt: float = 0.0
-    gamma: float = 30.0
-    ds: float = 0.10
-    a_e: float = 2.0
-    b_e: float = 1.0
-    k0: float = 25.0
-    k1: float = 10.0
-    kp: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0, 100.0, 100.0)
-    kd: tuple[float, ...] = (20.0, 20.0, 20.0, 20.0, 20.0, 20.0)
-    feedforward: bool = True
-    damping: float = 1e-4
-    fallback_factor: float = 0.8
-    fallback_period: float = 0.04
-    stop_speed: float = 1e-3
-    max_deceleration: float = 15.0
-    governor: bool = True
-    governor_error: float = 0.3
+    section = "controller"
+
+    barrier: BarrierKind = choice("hocbf", options=("paper", "hocbf"))
+    control_point: ControlPointKind = choice("closest", options=("midpoint", "closest"))
+    period: float = number(0.002, lo=0.001, hi=0.1, unit="s")
+    alpha: float = number(10.0, lo=0.0, hi=1000.0, lo_open=True, unit="rad/s^2")
+    beta: float = number(3.0, lo=0.0, hi=100.0, lo_open=True, unit="rad/s")
+    dt: float = number(0.0, lo=0.0, hi=1.0, unit="s (0: the optimizer period)")
+    gamma: float = number(30.0, lo=0.0, hi=1e4, lo_open=True, unit="1/s")
+    ds: float = number(0.10, lo=0.0, hi=2.0, lo_open=True, unit="m")
+    a_e: float = number(2.0, lo=0.0, hi=1e3, lo_open=True)
+    b_e: float = number(1.0, lo=0.0, hi=1e3, lo_open=True, unit="s^2/m^2")
+    k0: float = number(25.0, lo=0.0, hi=1e4, lo_open=True, unit="1/s^2")
+    k1: float = number(10.0, lo=0.0, hi=1e3, lo_open=True, unit="1/s")
+    kp: tuple[float, ...] = numbers(
+        (100.0,) * 6, n=6, lo=0.0, hi=1e5, lo_open=True, unit="1/s^2 (x, y, z, rx, ry, rz)"
+    )
+    kd: tuple[float, ...] = numbers(
+        (20.0,) * 6, n=6, lo=0.0, hi=1e4, lo_open=True, unit="1/s (x, y, z, rx, ry, rz)"
+    )
+    feedforward: bool = flag(True)
+    damping: float = number(1e-4, lo=0.0, hi=1.0)
+    fallback_factor: float = number(0.8, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    fallback_period: float = number(0.04, lo=0.0, hi=0.5, lo_open=True, unit="s")
+    stop_speed: float = number(1e-3, lo=0.0, hi=0.1, lo_open=True, unit="rad/s")
+    max_deceleration: float = number(15.0, lo=1.0, hi=1000.0, unit="rad/s^2")
+    governor: bool = flag(True)
+    governor_error: float = number(0.3, lo=0.0, hi=10.0, lo_open=True, unit="m")
 
     @property
     def qp_dt(self) -> float:
@@ -119,13 +135,14 @@ class ControllerSettings:
 
 
 @dataclass(frozen=True)
-class LoopSettings:
+class LoopSettings(Settings):
     """Rates of the closed loop (Fig. 7, Table 1).
 
     Attributes
     ----------
     sim_dt : float
-        Integration step of the simulated robot and of the ground-truth metrics [s].
+        The loop's time step [s]: every period is a multiple of it (and, in simulation, the
+        integration step of the robot and of the ground-truth metrics).
     bridge_period : float
         Period of the robot bridge [s] (Table 1: 0.008 s; ``default``: 0.002 s, the 500 Hz of a
         UR e-series RTDE interface): commands reach the robot at its ticks.  It must not exceed
@@ -135,9 +152,11 @@ class LoopSettings:
         (Table 1: 0.04 s). 0 means "every optimizer step".
     """
 
-    sim_dt: float = 0.001
-    bridge_period: float = 0.008
-    tracker_period: float = 0.0
+    section = "loop"
+
+    sim_dt: float = number(0.001, lo=1e-4, hi=0.01, unit="s")
+    bridge_period: float = number(0.008, lo=0.0, hi=0.008, lo_open=True, unit="s")
+    tracker_period: float = number(0.0, lo=0.0, hi=0.1, unit="s (0: every optimizer cycle)")
 
 
 PAPER_CONTROLLER = ControllerSettings(
@@ -171,59 +190,10 @@ def preset(name: str) -> tuple[ControllerSettings, LoopSettings]:
     raise ConfigError("preset", name, f"one of {', '.join(PRESETS)}")
 
 
-def _check_positive(
-    obj: Any, names: tuple[str, ...], prefix: str, allow_zero: bool = False
-) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        ok = isinstance(v, int | float) and math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
-        if not ok:
-            raise ConfigError(
-                f"{prefix}.{n}", v, "a finite number >= 0" if allow_zero else "a finite number > 0"
-            )
-
-
-def validate_controller(c: ControllerSettings) -> ControllerSettings:
-    """Check ranges; raise :class:`ConfigError` naming the first bad field."""
-    if c.barrier not in ("paper", "hocbf"):
-        raise ConfigError("controller.barrier", c.barrier, '"paper" or "hocbf"')
-    if c.control_point not in ("midpoint", "closest"):
-        raise ConfigError("controller.control_point", c.control_point, '"midpoint" or "closest"')
-    _check_positive(
-        c,
-        (
-            "period",
-            "alpha",
-            "beta",
-            "gamma",
-            "ds",
-            "a_e",
-            "b_e",
-            "k0",
-            "k1",
-            "fallback_period",
-            "stop_speed",
-            "max_deceleration",
-            "governor_error",
-        ),
-        "controller",
-    )
-    _check_positive(c, ("dt", "damping"), "controller", allow_zero=True)
-    if c.period > 0.1 or c.period < 1e-3 - 1e-12:
-        raise ConfigError("controller.period", c.period, "an optimizer period in [0.001, 0.1] s")
-    if not 0.0 < c.fallback_factor < 1.0:
-        raise ConfigError("controller.fallback_factor", c.fallback_factor, "a factor in (0, 1)")
-    for n in ("kp", "kd"):
-        v = getattr(c, n)
-        if len(v) != 6 or not all(isinstance(x, int | float) and x > 0 for x in v):
-            raise ConfigError(f"controller.{n}", v, "six gains > 0 (x, y, z, rx, ry, rz)")
-    return c
-
-
-def validate_loop(loop: LoopSettings, controller: ControllerSettings) -> LoopSettings:
-    """Check the rates fit together: every period a multiple of ``sim_dt``."""
-    _check_positive(loop, ("sim_dt", "bridge_period"), "loop")
-    _check_positive(loop, ("tracker_period",), "loop", allow_zero=True)
+def check_rates(loop: LoopSettings, controller: ControllerSettings) -> None:
+    """The rules between the loop's and the optimizer's periods: every period a multiple of
+    ``loop.sim_dt``, and the bridge at least as fast as the optimizer (a bridge slower than
+    the optimizer would hold commands longer than they were computed for)."""
     for name, p in (
         ("loop.bridge_period", loop.bridge_period),
         ("controller.period", controller.period),
@@ -234,59 +204,28 @@ def validate_loop(loop: LoopSettings, controller: ControllerSettings) -> LoopSet
         k = p / loop.sim_dt
         if abs(k - round(k)) > 1e-6 or round(k) < 1:
             raise ConfigError(name, p, f"a multiple of loop.sim_dt = {loop.sim_dt} s")
-    if loop.bridge_period > 0.008 + 1e-12:
+    if loop.bridge_period > controller.period + 1e-12:
         raise ConfigError(
-            "loop.bridge_period", loop.bridge_period, "at most 0.008 s (125 Hz or finer)"
+            "loop.bridge_period",
+            loop.bridge_period,
+            f"at most the optimizer period controller.period = {controller.period} s",
         )
-    return loop
-
-
-def _coerce(cls_fields: dict[str, Any], key: str, value: Any, prefix: str) -> Any:
-    f = cls_fields[key]
-    default = f.default
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{prefix}.{key}", value, "true or false")
-        return value
-    if isinstance(default, int | float):
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{prefix}.{key}", value, "a number")
-        return float(value)
-    if isinstance(default, tuple):
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{prefix}.{key}", value, "a list of numbers")
-        return tuple(float(x) for x in value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"{prefix}.{key}", value, "a string")
-        return value
-    return value
-
-
-def override(settings: Any, values: dict[str, Any], prefix: str) -> Any:
-    """A copy of a settings dataclass with ``values`` replaced; unknown keys are errors."""
-    fmap = {f.name: f for f in fields(settings)}
-    changes = {}
-    for key, value in values.items():
-        if key not in fmap:
-            raise ConfigError(
-                f"{prefix}.{key}", value, f"one of the keys {', '.join(sorted(fmap))}"
-            )
-        changes[key] = _coerce(fmap, key, value, prefix)
-    return replace(settings, **changes)
 
 
 def controller_settings(
     preset_name: str = "default", overrides: dict[str, Any] | None = None
 ) -> ControllerSettings:
-    """Preset ``preset_name`` with ``overrides`` applied and validated."""
+    """Preset ``preset_name`` with the ``[controller]`` table ``overrides`` applied."""
     base, _ = preset(preset_name)
-    return validate_controller(override(base, overrides or {}, "controller"))
+    return from_table(ControllerSettings, overrides or {}, base=base)
 
 
 def loop_settings(
     preset_name: str, controller: ControllerSettings, overrides: dict[str, Any] | None = None
 ) -> LoopSettings:
-    """Loop settings of a preset with overrides, validated against the controller period."""
+    """Loop settings of a preset with the ``[loop]`` table ``overrides``, checked against the
+    controller's period (:func:`check_rates`)."""
     _, base = preset(preset_name)
-    return validate_loop(override(base, overrides or {}, "loop"), controller)
+    loop = from_table(LoopSettings, overrides or {}, base=base)
+    check_rates(loop, controller)
+    return loop

@@ -15,8 +15,9 @@ from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.settings import controller_settings
 from hrcsafe.tracking import lkf, qekf
-from hrcsafe.tracking.bank import FusionCamera, GateSettings, TrackerBank
+from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
+from hrcsafe.tracking.settings import FusionCamera, GateSettings
 
 TOL = 1e-9
 

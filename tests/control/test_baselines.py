@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import dataclasses
-
+import numpy as np
 import pytest
 
 from hrcsafe.control.baselines import (
@@ -62,7 +61,7 @@ def test_parse_controllers() -> None:
 
 @pytest.fixture(scope="module")
 def runs():
-    sc = dataclasses.replace(load_scenario("demo"), duration_s=4.5)
+    sc = load_scenario("demo").with_changes(duration_s=4.5)
     return sc, compare(sc, ["cbf", "ssm", "zones", "none"])
 
 
@@ -87,14 +86,29 @@ def test_compare_identical_inputs_and_outcomes(runs) -> None:
 
 def test_bad_baseline_settings(runs) -> None:
     sc, _ = runs
+    with pytest.raises(ConfigError, match=r"ssm\.reaction_time_s"):
+        sc.with_changes(ssm={"reaction_time_s": -1.0})
+    with pytest.raises(ConfigError, match=r"zones\.red_m"):
+        sc.with_changes(zones={"red_m": 0.9})
+    with pytest.raises(ConfigError, match=r"zones\.purple_m"):
+        sc.with_changes(zones={"purple_m": 0.9})
+
+
+def test_ssm_and_zones_tables_change_the_run(runs) -> None:
+    """The documented [ssm] and [zones] tables are read and used."""
     from hrcsafe.sim.loop import simulate
 
-    bad = dataclasses.replace(sc, baselines={"ssm": {"reaction_time_s": -1.0}})
-    with pytest.raises(ConfigError, match=r"ssm\.reaction_time_s"):
-        simulate(bad, "ssm")
-    bad = dataclasses.replace(sc, baselines={"zones": {"red_m": 0.9}})
-    with pytest.raises(ConfigError, match=r"zones\.red_m"):
-        simulate(bad, "zones")
-    bad = dataclasses.replace(sc, baselines={"zones": {"purple_m": 0.9}})
-    with pytest.raises(ConfigError, match=r"zones\.purple_m"):
-        simulate(bad, "zones")
+    sc, r = runs
+    creep = sc.with_changes(zones={"reduced_scale": 0.1})
+    brisk = sc.with_changes(zones={"reduced_scale": 0.9})
+    assert creep.zones.reduced_scale == 0.1
+
+    def motion(run) -> float:
+        return float(np.sum(np.abs(run.log.qd)) * 1e-3)  # summed joint travel [rad]
+
+    assert motion(simulate(brisk, "zones")) > 2.0 * motion(simulate(creep, "zones"))
+    measured = sc.with_changes(ssm={"measured_human_speed": True})
+    assert measured.ssm.measured_human_speed
+    s_iso = r["ssm"].summary
+    s_measured = simulate(measured, "ssm").summary
+    assert s_measured["stopped_s"] < s_iso["stopped_s"] - 0.5

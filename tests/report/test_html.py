@@ -35,7 +35,7 @@ CHROMIUM_ARGS = [
 
 @pytest.fixture(scope="module")
 def scenario() -> Scenario:
-    return dataclasses.replace(load_scenario("demo"), duration_s=DURATION)
+    return load_scenario("demo").with_changes(duration_s=DURATION)
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +79,7 @@ def test_report_contains_scenario_settings_and_summary(
     text = report.read_text(encoding="utf-8")
     assert scenario.name in text
     assert scenario.description.split(";")[0] in text
-    for key in ("human.target_xyz", "path.waypoints", "robot.base.xyz", "tracking.mode"):
+    for key in ("human.target_xyz", "path.waypoints", "robot.base_xyz", "tracking.mode"):
         assert f"<code>{key}</code>" in text
     for res in runs.values():
         for k, v in dataclasses.asdict(res.controller_settings).items():

@@ -97,7 +97,7 @@ def test_unknown_robot_and_bad_capsule_files(tmp_path) -> None:
     with pytest.raises(RobotModelError, match="joint 'nope'"):
         RobotModel.load("ur5", bad)
     bad.write_text(head + 'joint = "elbow_joint"\na=[0,0]\nb=[0,0,1]\nradius=0.1\n')
-    with pytest.raises(RobotModelError, match="three finite numbers"):
+    with pytest.raises(RobotModelError, match=r"capsules\[0\]\.a"):
         RobotModel.load("ur5", bad)
     bad.write_text(head + 'joint = "elbow_joint"\na=[0,0,0]\nb=[0,0,1]\nradius=-0.1\n')
     with pytest.raises(Exception, match="radius"):
@@ -108,6 +108,20 @@ def test_unknown_robot_and_bad_capsule_files(tmp_path) -> None:
         RobotModel.load("ur5", bad)
     bad.write_text("this is = not toml [")
     with pytest.raises(RobotModelError, match="TOML"):
+        RobotModel.load("ur5", bad)
+    good = 'joint = "elbow_joint"\na=[0,0,0]\nb=[0,0,1]\nradius=0.1\n'
+    for body, key in (
+        (good + 'barrier = "false"\n', r"capsules\[0\]\.barrier"),  # not read as true
+        (good.replace("radius=0.1", "radius=1e6"), r"capsules\[0\]\.radius"),
+        (good + "barrier = false\n", "at least one capsule with a barrier"),
+        (good + "colour = 1\n", r"capsules\[0\]\.colour"),
+        (good.replace("a=[0,0,0]", 'a=[0,"0",0]'), r"capsules\[0\]\.a"),
+    ):
+        bad.write_text(head + body)
+        with pytest.raises(RobotModelError, match=key):
+            RobotModel.load("ur5", bad)
+    bad.write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(RobotModelError, match="cannot read"):
         RobotModel.load("ur5", bad)
 
 

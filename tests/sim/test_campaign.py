@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 
 from hrcsafe.errors import ConfigError
@@ -14,7 +12,7 @@ from hrcsafe.sim.scenario import load_scenario, parse_scenario
 
 @pytest.fixture(scope="module")
 def base():
-    return dataclasses.replace(load_scenario("demo"), duration_s=1.2)
+    return load_scenario("demo").with_changes(duration_s=1.2)
 
 
 def _strip(result: dict) -> dict:
@@ -27,7 +25,7 @@ def test_variants_are_deterministic_and_valid(base) -> None:
     c, _ = make_variant(base, 5, 4)
     assert a.to_toml() == b.to_toml() and da == db
     assert a.to_toml() != c.to_toml()
-    assert parse_scenario(a.to_toml()).tracking["mode"] == "cameras"
+    assert parse_scenario(a.to_toml()).tracking.mode == "cameras"
 
 
 @pytest.fixture(scope="module")

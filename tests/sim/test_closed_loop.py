@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -16,7 +14,7 @@ from hrcsafe.sim.scenario import load_scenario
 @pytest.fixture(scope="module")
 def demo():
     sc = load_scenario("demo")
-    return dataclasses.replace(sc, duration_s=4.5)
+    return sc.with_changes(duration_s=4.5)
 
 
 @pytest.fixture(scope="module")

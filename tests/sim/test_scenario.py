@@ -50,6 +50,28 @@ def test_unknown_scenario_names_the_builtins(tmp_path) -> None:
             "waypoints = [[0.4, 0.3]]",
             "path.waypoints",
         ),
+        (
+            "waypoints = [[0.4, -0.2, 0.3], [0.4, 0.2, 0.3]]",
+            'waypoints = [[0.4, -0.2, 0.3], [0.4, "0.2", 0.3]]',
+            "path.waypoints",
+        ),
+        (
+            "waypoints = [[0.4, -0.2, 0.3], [0.4, 0.2, 0.3]]",
+            "waypoints = [[0.4, -0.2, 0.3], [1e6, 0.2, 0.3]]",
+            "path.waypoints",
+        ),
+        ('name = "ur5"', 'name = "ur5"\nbase_xzy = [0.0, 0.0, 0.5]', "robot.base_xzy"),
+        ("q_seed = [0.0, -1.8, 1.8, -1.57, -1.57, 0.0]", 'q_seed = [0.0, "a"]', "robot.q_seed"),
+        ("speed = 0.3", "speed = 0.3\nsped = 0.4", "path.sped"),
+        ("speed = 0.3", "speed = 1e-9", "path.speed"),
+        ("speed = 0.3", 'speed = "fast"', "path.speed"),
+        ("duration_s = 1.0", "duration_s = 1e5", "duration_s"),
+        ("duration_s = 1.0", "duration_s = nan", "duration_s"),
+        ('kind = "none"', 'kind = "none"\nrecording = "x"', "human.recording"),
+        ('kind = "none"', 'kind = "none"\n[ssm]\ndeceleration = 0.0', "ssm.deceleration"),
+        ('kind = "none"', 'kind = "none"\n[zones]\nred_m = "near"', "zones.red_m"),
+        ('kind = "none"', 'kind = "none"\n[controller]\nalpha = inf', "controller.alpha"),
+        ('kind = "none"', 'kind = "none"\n[loop]\ntracker_period = 1e6', "loop.tracker_period"),
     ],
 )
 def test_bad_values_name_the_key(old: str, new: str, key: str) -> None:
@@ -103,11 +125,33 @@ def test_unknown_robot_is_reported() -> None:
 
 
 def test_bad_human_table() -> None:
-    sc = parse_scenario(GOOD.replace('kind = "none"', 'kind = "ghost"'))
-    with pytest.raises(ConfigError, match=r"human\.kind"):
-        simulate(sc)
-    sc = parse_scenario(
-        GOOD.replace('kind = "none"', 'kind = "scripted"\npelvis_xyz = [1.0, 0.0, 0.2]')
-    )
+    with pytest.raises(ScenarioError, match=r"human\.kind"):
+        parse_scenario(GOOD.replace('kind = "none"', 'kind = "ghost"'))
+    with pytest.raises(ScenarioError, match=r"human\.target_xyz"):
+        parse_scenario(
+            GOOD.replace('kind = "none"', 'kind = "scripted"\npelvis_xyz = [1.0, 0.0, 0.2]')
+        )
+    far = 'kind = "scripted"\npelvis_xyz = [1.0, 0.0, 0.2]\ntarget_xyz = [3.0, 0.0, 0.2]'
+    sc = parse_scenario(GOOD.replace('kind = "none"', far))
     with pytest.raises(ConfigError, match=r"human\.target_xyz"):
-        simulate(sc)
+        simulate(sc)  # out of the arm's reach: found when the motion is built
+
+
+def test_unreadable_files_are_scenario_errors(tmp_path) -> None:
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\x00\xff\xfe garbage")
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(GOOD.replace('"t"', '"caf\xe9"').encode("latin-1"))
+    for path in (binary, latin):
+        with pytest.raises(ScenarioError):
+            load_scenario(path)
+
+
+def test_round_trip_and_with_changes() -> None:
+    sc = parse_scenario(GOOD)
+    again = parse_scenario(sc.to_toml())
+    assert again.to_toml() == sc.to_toml()
+    longer = sc.with_changes(duration_s=2.5)
+    assert longer.duration_s == 2.5 and sc.duration_s == 1.0
+    with pytest.raises(ScenarioError, match="duration_s"):
+        sc.with_changes(duration_s=-1.0)

@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from hrcsafe.errors import ConfigError
 from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.scenario import load_scenario
-from hrcsafe.sim.tracking_chain import tracking_setup
 
 
 @pytest.fixture(scope="module")
 def demo():
-    return dataclasses.replace(load_scenario("demo"), duration_s=4.5)
+    return load_scenario("demo").with_changes(duration_s=4.5)
 
 
 def test_demo_with_cameras_is_safe_and_reports_tracking(demo) -> None:
@@ -39,7 +36,7 @@ def test_losing_both_cameras_stops_the_robot(demo) -> None:
             {"id": "secondary", "loss_windows": [[1.5, 2.5]]},
         ],
     }
-    sc = dataclasses.replace(demo, tracking=tracking)
+    sc = demo.with_changes(tracking=tracking)
     r = simulate(sc, "cbf", "default")
     s = r.summary
     assert s["brake_steps"] > 0
@@ -61,19 +58,28 @@ def test_one_camera_lost_is_ridden_through(demo) -> None:
     remains, when the far arm (hidden from the secondary by the torso) could be near the robot."""
     cams = [{"id": "main", "loss_windows": [[1.0, 2.5]]}, {"id": "secondary"}]
     s = simulate(
-        dataclasses.replace(demo, tracking={"mode": "cameras", "cameras": cams}), "cbf", "default"
+        demo.with_changes(tracking={"mode": "cameras", "cameras": cams}), "cbf", "default"
     ).summary
     assert s["tracker_invalid_s"] < 0.2
     assert s["tracker_invalid_s"] == pytest.approx(s["hidden_part_brake_ticks"] * 0.002)
     assert s["contact_steps"] == 0 and s["task_completed"]
 
 
-def test_bad_tracking_tables_are_rejected() -> None:
-    with pytest.raises(ConfigError, match=r"tracking\.bogus"):
-        tracking_setup({"bogus": 1}, 0)
-    with pytest.raises(ConfigError, match=r"reinit_after_s"):
-        tracking_setup({"timeout_s": 0.1, "reinit_after_s": 0.2}, 0)
-    with pytest.raises(ConfigError, match="unique camera ids"):
-        tracking_setup({"cameras": [{"id": "a"}, {"id": "a"}]}, 0)
-    with pytest.raises(ConfigError, match="loss_windows"):
-        tracking_setup({"cameras": [{"id": "a", "loss_windows": [1.0, 2.0]}]}, 0)
+@pytest.mark.parametrize(
+    ("tracking", "key"),
+    [
+        ({"bogus": 1}, "tracking.bogus"),
+        ({"fusion": {"timeout_s": 0.1}, "gates": {"reinit_after_s": 0.2}}, "tracking.gates"),
+        ({"fusion": {"timeout_s": 1e6}}, "tracking.fusion.timeout_s"),
+        ({"latency_s": float("nan")}, "tracking.latency_s"),
+        ({"cameras": [{"id": "a"}, {"id": "a"}]}, "tracking.cameras"),
+        ({"cameras": [{"id": "a", "loss_windows": [1.0, 2.0]}]}, "tracking.cameras[0].loss"),
+        ({"cameras": [{"id": "a"}, {"rate_hz": "fast"}]}, "tracking.cameras[1].rate_hz"),
+        ({"mode": "cameras", "process": {"lkf": {"dt_ref": 0}}}, "tracking.process.lkf.dt_ref"),
+    ],
+)
+def test_bad_tracking_tables_are_rejected_when_read(demo, tracking: dict, key: str) -> None:
+    """Every key of [tracking] is checked when the file is read, in ground-truth mode too."""
+    with pytest.raises(ConfigError) as info:
+        demo.with_changes(tracking=tracking)
+    assert info.value.key.startswith(key)

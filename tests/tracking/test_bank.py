@@ -17,16 +17,11 @@ from hrcsafe.geometry.transforms import (
     quat_multiply,
 )
 from hrcsafe.human.skeleton import default_skeleton
-from hrcsafe.tracking.bank import (
-    FrameStatus,
-    FusionCamera,
-    FusionSettings,
-    GateSettings,
-    TrackerBank,
-)
+from hrcsafe.tracking.bank import FrameStatus, TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import PAPER_LKF_R
 from hrcsafe.tracking.qekf import PAPER_EKF_R
+from hrcsafe.tracking.settings import FusionCamera, FusionSettings, GateSettings
 
 SKELETON = default_skeleton()
 J = SKELETON.n_joints
@@ -308,7 +303,7 @@ def test_short_occlusion_is_bridged_by_prediction() -> None:
         v[3] = not 1.0 <= t < 1.1
         return v
 
-    bank = make_bank()
+    bank = make_bank(GateSettings(reinit_after_s=0.3))  # longer than the occlusion
     run(bank, make_frames(truth, "A", T_A, VAR_A, 0.0, 1.1, seed=16, valid=valid))
     s = bank.estimate(1.1)
     assert s.joint_valid[3]
@@ -513,15 +508,15 @@ def test_error_messages_name_what_is_valid() -> None:
 @pytest.mark.parametrize(
     ("factory", "key"),
     [
-        (lambda: GateSettings(max_linear_velocity=0.0), "gates.max_linear_velocity"),
-        (lambda: GateSettings(min_interval_s=-1.0), "gates.min_interval_s"),
-        (lambda: GateSettings(reinit_after_s=float("inf")), "gates.reinit_after_s"),
-        (lambda: GateSettings(chi2_probability=0.0), "gates.chi2_probability"),
-        (lambda: GateSettings(warmup_updates=-1), "gates.warmup_updates"),
-        (lambda: FusionSettings(timeout_s=0.0), "fusion.timeout_s"),
-        (lambda: FusionSettings(history_len=0), "fusion.history_len"),
-        (lambda: FusionCamera(position_var=(1.0, 0.0, 1.0)), "camera.position_var[1]"),
-        (lambda: FusionCamera(quaternion_var=(1.0,) * 3), "camera.quaternion_var"),  # type: ignore[arg-type]
+        (lambda: GateSettings(max_linear_velocity=0.0), "tracking.gates.max_linear_velocity"),
+        (lambda: GateSettings(min_interval_s=-1.0), "tracking.gates.min_interval_s"),
+        (lambda: GateSettings(reinit_after_s=float("inf")), "tracking.gates.reinit_after_s"),
+        (lambda: GateSettings(chi2_probability=0.0), "tracking.gates.chi2_probability"),
+        (lambda: GateSettings(warmup_updates=-1), "tracking.gates.warmup_updates"),
+        (lambda: FusionSettings(timeout_s=0.0), "tracking.fusion.timeout_s"),
+        (lambda: FusionSettings(history_len=0), "tracking.fusion.history_len"),
+        (lambda: FusionCamera(position_var=(1.0, 0.0, 1.0)), "tracking.camera.position_var"),
+        (lambda: FusionCamera(quaternion_var=(1.0,) * 3), "tracking.camera.quaternion_var"),  # type: ignore[arg-type]
         (lambda: TrackerBank(SKELETON, {}), "tracker.cameras"),
     ],
 )
@@ -532,11 +527,12 @@ def test_settings_are_validated(factory: Callable[[], object], key: str) -> None
 
 
 def test_disabled_gates_accept_everything() -> None:
+    # each threshold at the top of its range
     g = GateSettings(
-        max_linear_velocity=np.inf,
-        max_linear_acceleration=np.inf,
-        max_angular_velocity=np.inf,
-        max_angular_acceleration=np.inf,
+        max_linear_velocity=1e3,
+        max_linear_acceleration=1e5,
+        max_angular_velocity=1e4,
+        max_angular_acceleration=1e6,
         chi2_probability=1.0,
     )
     assert g.chi2_threshold == np.inf

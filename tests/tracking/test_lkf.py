@@ -233,12 +233,12 @@ def test_initialise_sets_the_measured_position_and_large_covariance() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "key"),
     [
-        ({"q_step": (1e-5, -1.0, 1e-1)}, "lkf.q_step[1]"),
-        ({"q_step": (1e-5, 1e-2)}, "lkf.q_step"),
-        ({"dt_ref": 0.0}, "lkf.dt_ref"),
-        ({"model": "brownian"}, "lkf.model"),
-        ({"jerk_psd": float("nan")}, "lkf.jerk_psd"),
-        ({"init_velocity_std": 0.0}, "lkf.init_velocity_std"),
+        ({"q_step": (1e-5, -1.0, 1e-1)}, "tracking.process.lkf.q_step"),
+        ({"q_step": (1e-5, 1e-2)}, "tracking.process.lkf.q_step"),
+        ({"dt_ref": 0.0}, "tracking.process.lkf.dt_ref"),
+        ({"model": "brownian"}, "tracking.process.lkf.model"),
+        ({"jerk_psd": float("nan")}, "tracking.process.lkf.jerk_psd"),
+        ({"init_velocity_std": 0.0}, "tracking.process.lkf.init_velocity_std"),
     ],
 )
 def test_settings_are_validated(kwargs: dict[str, object], key: str) -> None:

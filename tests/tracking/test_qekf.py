@@ -182,10 +182,10 @@ def test_scaled_process_noise_reproduces_the_paper_at_its_period() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "key"),
     [
-        ({"q_step": (1e-5, 0.0, 1e-2)}, "ekf.q_step[1]"),
-        ({"q_step": (1e-5,)}, "ekf.q_step"),
-        ({"dt_ref": -1.0}, "ekf.dt_ref"),
-        ({"init_omega_std": float("inf")}, "ekf.init_omega_std"),
+        ({"q_step": (1e-5, 0.0, 1e-2)}, "tracking.process.ekf.q_step"),
+        ({"q_step": (1e-5,)}, "tracking.process.ekf.q_step"),
+        ({"dt_ref": -1.0}, "tracking.process.ekf.dt_ref"),
+        ({"init_omega_std": float("inf")}, "tracking.process.ekf.init_omega_std"),
     ],
 )
 def test_settings_are_validated(kwargs: dict[str, object], key: str) -> None:

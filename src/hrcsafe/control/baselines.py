@@ -30,11 +30,11 @@ rows) behind the same :class:`~hrcsafe.control.optimizer.Controller` interface.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hrcsafe.config import Settings, flag, number
 from hrcsafe.control.nominal import NominalTracker
 from hrcsafe.control.optimizer import ControlOutput, SafetyController
 from hrcsafe.errors import ConfigError
@@ -53,7 +53,7 @@ ISO13855_NEAR_M = 0.5
 
 
 @dataclass(frozen=True)
-class SsmSettings:
+class SsmSettings(Settings):
     """Parameters of speed and separation monitoring (names after ISO/TS 15066, 5.5.4).
 
     Attributes
@@ -76,18 +76,20 @@ class SsmSettings:
         Largest increase of :math:`\\kappa` per second [1/s].
     """
 
-    reaction_time_s: float = 0.1
-    stopping_time_s: float = 0.25
-    intrusion_m: float = 0.0
-    sensor_uncertainty_m: float = 0.05
-    robot_uncertainty_m: float = 0.01
-    measured_human_speed: bool = False
-    deceleration: float = 3.0
-    resume_rate: float = 2.0
+    section = "ssm"
+
+    reaction_time_s: float = number(0.1, lo=0.0, hi=1.0, lo_open=True, unit="s")
+    stopping_time_s: float = number(0.25, lo=0.0, hi=2.0, unit="s")
+    intrusion_m: float = number(0.0, lo=0.0, hi=2.0, unit="m")
+    sensor_uncertainty_m: float = number(0.05, lo=0.0, hi=1.0, unit="m")
+    robot_uncertainty_m: float = number(0.01, lo=0.0, hi=1.0, unit="m")
+    measured_human_speed: bool = flag(False)
+    deceleration: float = number(3.0, lo=0.0, hi=100.0, lo_open=True, unit="m/s^2")
+    resume_rate: float = number(2.0, lo=0.0, hi=100.0, lo_open=True, unit="1/s")
 
 
 @dataclass(frozen=True)
-class ZoneSettings:
+class ZoneSettings(Settings):
     """The zones of Fig. 1.
 
     Attributes
@@ -102,11 +104,19 @@ class ZoneSettings:
         As in :class:`SsmSettings`.
     """
 
-    red_m: float = 0.3
-    yellow_m: float = 0.8
-    reduced_scale: float = 0.3
-    deceleration: float = 3.0
-    resume_rate: float = 2.0
+    section = "zones"
+
+    red_m: float = number(0.3, lo=0.0, hi=5.0, lo_open=True, unit="m")
+    yellow_m: float = number(0.8, lo=0.0, hi=10.0, lo_open=True, unit="m")
+    reduced_scale: float = number(0.3, lo=0.0, hi=1.0)
+    deceleration: float = number(3.0, lo=0.0, hi=100.0, lo_open=True, unit="m/s^2")
+    resume_rate: float = number(2.0, lo=0.0, hi=100.0, lo_open=True, unit="1/s")
+
+    def check(self) -> None:
+        if not self.red_m < self.yellow_m:
+            raise ConfigError(
+                "zones.red_m", self.red_m, f"0 < red_m < yellow_m = {self.yellow_m} m"
+            )
 
 
 def protective_separation(v_r: float, v_h: float, s: SsmSettings) -> float:
@@ -149,15 +159,6 @@ def zone_scale(separation: float, z: ZoneSettings) -> float:
     return 1.0
 
 
-def _validate(obj: Any, prefix: str) -> Any:
-    for name, v in vars(obj).items():
-        if isinstance(v, bool):
-            continue
-        if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
-            raise ConfigError(f"{prefix}.{name}", v, "a finite number >= 0")
-    return obj
-
-
 class SpeedScalingController:
     """A nominal controller whose path speed is scaled by a separation law (ssm or zones).
 
@@ -184,9 +185,7 @@ class SpeedScalingController:
             raise ConfigError("controller", name, '"ssm" or "zones"')
         self.name = name
         self.inner = inner
-        self.law = _validate(law, name)
-        if isinstance(law, ZoneSettings) and not 0 < law.red_m < law.yellow_m:
-            raise ConfigError("zones.red_m", law.red_m, f"0 < red_m < yellow_m = {law.yellow_m}")
+        self.law = law
         self.skeleton = skeleton
         self.tracker: NominalTracker = inner.tracker
         self.settings: ControllerSettings = inner.settings

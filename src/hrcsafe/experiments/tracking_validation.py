@@ -125,12 +125,14 @@ from hrcsafe.human.motion import bone_frames, bone_orientations
 from hrcsafe.human.scripted import BodyDimensions, StandingHuman, min_jerk
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState
+from hrcsafe.sim.scenario import TrackingSpec
 from hrcsafe.sim.tracking_chain import TrackingSetup, calibrate
-from hrcsafe.tracking.bank import FusionCamera, FusionSettings, GateSettings, TrackerBank
+from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.cameras import CameraConfig, SimulatedCamera, default_camera_pair, look_at
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import PAPER_LKF_R
 from hrcsafe.tracking.qekf import PAPER_EKF_R
+from hrcsafe.tracking.settings import FusionCamera, FusionSettings, GateSettings
 from hrcsafe.tracking.stuck import FrozenFrameFilter
 
 FloatArray = NDArray[np.float64]
@@ -532,10 +534,9 @@ def _calibrated_fusion(
     (1 s of frames), with a perfect marker (no noise) for the main camera (eq. 20).
     """
     setup = TrackingSetup(
+        spec=TrackingSpec(marker_noise_m=0.0, marker_noise_deg=0.0),
         cameras=tuple(configs),
         noise_factors=tuple(factors),
-        marker_noise_m=0.0,
-        marker_noise_deg=0.0,
     )
     cal = calibrate(setup, motion, skeleton, seed)
     return {

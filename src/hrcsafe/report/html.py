@@ -105,10 +105,12 @@ def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 def scenario_parameters(scenario: Scenario) -> dict[str, Any]:
     """Every parameter of ``scenario`` as flat ``dotted.key -> plain value`` rows.
 
-    The robot base is given as ``xyz`` [m] and ``rpy_deg`` [deg] (``R = Rz(y) Ry(p) Rx(r)``);
-    the path orientation ``orientation_rpy`` is in radians, as parsed.
+    Values are as parsed (units in the keys' names and in ``docs/scenarios.md``); the file's raw
+    data (``raw``) is left out.
     """
-    return flatten(_plain(scenario))
+    plain = _plain(scenario)
+    plain.pop("raw", None)
+    return flatten(plain)
 
 
 def format_value(v: Any) -> str:

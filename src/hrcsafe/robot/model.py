@@ -26,6 +26,18 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from hrcsafe.config import (
+    Instance,
+    Settings,
+    Text,
+    flag,
+    from_table,
+    number,
+    numbers,
+    optional,
+    sequence,
+    text,
+)
 from hrcsafe.errors import ConfigError, RobotModelError, UnreachableTargetError
 from hrcsafe.geometry.transforms import RigidTransform, cross, skew
 from hrcsafe.robot._kernels import capsules_kernel, kinematics_kernel
@@ -244,7 +256,7 @@ class RobotModel:
             path = Path(capsule_file)
             if not path.is_file():
                 raise RobotModelError(f"capsule file {str(path)!r} does not exist")
-            text, source = path.read_text(), str(path)
+            text, source = _read_text(path), str(path)
         spec = _parse_capsule_file(text, source)
         return RobotModel._finish(_load_pinocchio_model(name), spec, source, name)
 
@@ -263,7 +275,7 @@ class RobotModel:
         path = Path(capsule_file)
         if not path.is_file():
             raise RobotModelError(f"capsule file {str(path)!r} does not exist")
-        spec = _parse_capsule_file(path.read_text(), str(path))
+        spec = _parse_capsule_file(_read_text(path), str(path))
         try:
             model = pin.buildModelFromUrdf(str(urdf))
         except Exception as exc:  # Pinocchio raises ValueError/RuntimeError on bad URDFs
@@ -272,8 +284,8 @@ class RobotModel:
         return RobotModel._finish(model, spec, str(path), name or urdf.stem)
 
     @staticmethod
-    def _finish(model: pin.Model, spec: dict, source: str, name: str) -> RobotModel:
-        locked = spec.get("locked_joints", [])
+    def _finish(model: pin.Model, spec: CapsuleFile, source: str, name: str) -> RobotModel:
+        locked = spec.locked_joints
         if locked:
             ids = []
             for jn in locked:
@@ -282,7 +294,7 @@ class RobotModel:
                 ids.append(model.getJointId(jn))
             model = pin.buildReducedModel(model, ids, pin.neutral(model))
         capsules = _capsules_from_spec(model, spec, source)
-        return RobotModel(model, capsules, str(spec["end_effector_frame"]), name)
+        return RobotModel(model, capsules, spec.end_effector_frame, name)
 
     # ------------------------------------------------------------------ kinematics
     def kinematics(self, q: ArrayLike, qd: ArrayLike) -> RobotKinematics:
@@ -465,47 +477,99 @@ def _load_pinocchio_model(name: str) -> pin.Model:
     return pin.Model(_cached_urdf_model(name))
 
 
-def _parse_capsule_file(text: str, source: str) -> dict:
+@dataclass(frozen=True)
+class CapsuleSpec(Settings):
+    """One ``[[capsules]]`` table of a capsule file.
+
+    Attributes
+    ----------
+    name : str
+        Capsule (link) name (default ``link<k>``).
+    joint : str
+        The link's parent joint; ``a`` and ``b`` are given in its frame.
+    a, b : tuple of 3 float
+        Axis end points [m].
+    radius : float
+        Radius [m] enclosing the link's housing.
+    barrier : bool
+        Build a barrier row for it (``false``: only in the separation metric).
+    """
+
+    section = "capsules"
+
+    joint: str = text()
+    a: tuple[float, ...] = numbers(n=3, lo=-5.0, hi=5.0, unit="m")
+    b: tuple[float, ...] = numbers(n=3, lo=-5.0, hi=5.0, unit="m")
+    radius: float = number(lo=0.0, hi=1.0, lo_open=True, unit="m")
+    name: str | None = optional(text())
+    barrier: bool = flag(True)
+
+
+@dataclass(frozen=True)
+class CapsuleFile(Settings):
+    """A capsule file (``robot/data/<name>.toml``; the format is in ``docs/scenarios.md``).
+
+    Attributes
+    ----------
+    end_effector_frame : str
+        The frame whose pose the path prescribes.
+    capsules : tuple of CapsuleSpec
+        One capsule per link, base to tip; at least one with ``barrier = true``.
+    locked_joints : tuple of str
+        Joints held at their neutral position (e.g. gripper fingers).
+    robot : str
+        The robot's name (informative).
+    """
+
+    section = ""
+
+    end_effector_frame: str = text()
+    capsules: tuple[CapsuleSpec, ...] = sequence(Instance(CapsuleSpec), n_min=1, n_max=64)
+    locked_joints: tuple[str, ...] = sequence(Text(), n_max=64)
+    robot: str = text("", empty=True)
+
+    def check(self) -> None:
+        if not any(c.barrier for c in self.capsules):
+            raise ConfigError(
+                "capsules", [c.name for c in self.capsules], "at least one capsule with a barrier"
+            )
+
+
+def _read_text(path: Path) -> str:
     try:
-        spec = tomllib.loads(text)
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotModelError(f"cannot read capsule file {str(path)!r}: {exc}") from None
+
+
+def _parse_capsule_file(text_: str, source: str) -> CapsuleFile:
+    try:
+        data = tomllib.loads(text_)
     except tomllib.TOMLDecodeError as exc:
         raise RobotModelError(f"{source}: not valid TOML: {exc}") from None
-    for key in ("end_effector_frame", "capsules"):
-        if key not in spec:
-            raise RobotModelError(f"{source}: missing key {key!r}")
-    if not isinstance(spec["capsules"], list) or not spec["capsules"]:
-        raise RobotModelError(f"{source}: [[capsules]] must list at least one capsule")
-    return spec
+    try:
+        return from_table(CapsuleFile, data, "")
+    except ConfigError as exc:
+        raise RobotModelError(f"{source}: {exc}") from None
 
 
-def _capsules_from_spec(model: pin.Model, spec: dict, source: str) -> CapsuleSet:
-    names, jids, a, b, r, bar = [], [], [], [], [], []
-    for k, c in enumerate(spec["capsules"]):
-        label = f"{source}: capsules[{k}]"
-        jn = c.get("joint")
-        if not isinstance(jn, str) or not model.existJointName(jn):
+def _capsules_from_spec(model: pin.Model, spec: CapsuleFile, source: str) -> CapsuleSet:
+    names, jids = [], []
+    for k, c in enumerate(spec.capsules):
+        if not model.existJointName(c.joint):
             joints = [model.names[i] for i in range(1, model.njoints)]
-            raise RobotModelError(f"{label}: joint {jn!r} is not one of {joints}")
-        for key in ("a", "b"):
-            p = np.asarray(c.get(key, []), dtype=float)
-            if p.shape != (3,) or not np.isfinite(p).all():
-                raise RobotModelError(f"{label}: {key!r} must be three finite numbers [m]")
-        radius = float(c.get("radius", -1.0))
-        if not (np.isfinite(radius) and radius > 0):
-            raise ConfigError(f"{label}.radius", c.get("radius"), "a radius > 0 m")
-        names.append(str(c.get("name", f"link{k}")))
-        jids.append(model.getJointId(jn))
-        a.append(c["a"])
-        b.append(c["b"])
-        r.append(radius)
-        bar.append(bool(c.get("barrier", True)))
+            raise RobotModelError(
+                f"{source}: capsules[{k}]: joint {c.joint!r} is not one of {joints}"
+            )
+        names.append(c.name or f"link{k}")
+        jids.append(model.getJointId(c.joint))
     return CapsuleSet(
         names=tuple(names),
         joint_ids=np.asarray(jids, dtype=np.int64),
-        a_local=np.asarray(a, dtype=float),
-        b_local=np.asarray(b, dtype=float),
-        radius=np.asarray(r, dtype=float),
-        barrier=np.asarray(bar, dtype=bool),
+        a_local=np.asarray([c.a for c in spec.capsules], dtype=float),
+        b_local=np.asarray([c.b for c in spec.capsules], dtype=float),
+        radius=np.asarray([c.radius for c in spec.capsules], dtype=float),
+        barrier=np.asarray([c.barrier for c in spec.capsules], dtype=bool),
     )
 
 

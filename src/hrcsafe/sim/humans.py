@@ -13,6 +13,7 @@ A :class:`Perception` produces the :class:`HumanState` the controller sees:
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol
 
 import numpy as np
@@ -23,10 +24,9 @@ from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.motion import HumanMotion
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
+from hrcsafe.sim.scenario import HumanSpec, ScriptedHumanSpec, ViconHumanSpec
 
 FloatArray = NDArray[np.float64]
-
-HUMAN_KINDS = ("scripted", "vicon", "none")
 
 
 class Perception(Protocol):
@@ -140,113 +140,76 @@ class NoHuman:
         return np.full((n, self._n, 3), np.nan), np.zeros((n, self._n), dtype=bool)
 
 
-_SCRIPTED_KEYS = {
-    "kind",
-    "pelvis_xyz",
-    "yaw_deg",
-    "target_xyz",
-    "start_s",
-    "reach_s",
-    "peak_speed",
-    "hold_s",
-    "withdraw_s",
-    "repeats",
-    "pause_s",
-}
-
-
-def scripted_from_spec(spec: dict[str, Any], skeleton: Skeleton) -> HumanMotion:
-    """A :class:`~hrcsafe.human.scripted.ScriptedReach` from a ``[human]`` table."""
+def scripted_from_spec(spec: ScriptedHumanSpec, skeleton: Skeleton) -> HumanMotion:
+    """A :class:`~hrcsafe.human.scripted.ScriptedReach` from a ``[human]`` table (unset values
+    take the motion's defaults)."""
     from hrcsafe.human.scripted import ScriptedReach
-    from hrcsafe.sim.scenario import check_settings_table, number, vector
 
-    check_settings_table(spec, _SCRIPTED_KEYS, "human")
-    opt: dict[str, Any] = {}
-    for key, name in (
-        ("reach_s", "reach_s"),
-        ("peak_speed", "peak_speed"),
-        ("withdraw_s", "withdraw_s"),
-    ):
-        if key in spec:
-            opt[name] = number(spec, key, "human", positive=True)
-    if "repeats" in spec:
-        r = spec["repeats"]
-        if isinstance(r, bool) or not isinstance(r, int) or r < 1:
-            raise ConfigError("human.repeats", r, "an integer >= 1")
-        opt["repeats"] = r
+    opt: dict[str, Any] = {
+        name: getattr(spec, key)
+        for key, name in (
+            ("start_s", "t_start"),
+            ("reach_s", "reach_s"),
+            ("peak_speed", "peak_speed"),
+            ("hold_s", "hold_s"),
+            ("withdraw_s", "withdraw_s"),
+            ("repeats", "repeats"),
+            ("pause_s", "pause_s"),
+        )
+        if getattr(spec, key) is not None
+    }
+    if spec.yaw_deg is not None:
+        opt["yaw"] = math.radians(spec.yaw_deg)
     try:
         return ScriptedReach(
-            target=vector(spec, "target_xyz", "human"),  # type: ignore[arg-type]
-            pelvis=vector(spec, "pelvis_xyz", "human"),  # type: ignore[arg-type]
-            yaw=float(np.radians(number(spec, "yaw_deg", "human", default=180.0))),
-            t_start=number(spec, "start_s", "human", default=0.5, nonneg=True),
-            hold_s=number(spec, "hold_s", "human", default=1.0, nonneg=True),
-            pause_s=number(spec, "pause_s", "human", default=0.5, nonneg=True),
+            target=spec.target_xyz,  # type: ignore[arg-type]
+            pelvis=spec.pelvis_xyz,  # type: ignore[arg-type]
             skeleton=skeleton,
             **opt,
         )
     except ConfigError as exc:
         if exc.key.startswith("human."):
             raise
-        raise ConfigError(f"human.{exc.key}", exc.value, exc.expected) from None
+        key = {"t_start": "start_s", "target": "target_xyz", "pelvis": "pelvis_xyz"}.get(
+            exc.key, exc.key
+        )
+        raise ConfigError(f"human.{key}", exc.value, exc.expected) from None
 
 
-_VICON_KEYS = {
-    "kind",
-    "recording",
-    "data_dir",
-    "offset_xyz",
-    "offset_rpy_deg",
-    "start_s",
-    "speed",
-    "smoothing",
-}
-
-
-def vicon_from_spec(spec: dict[str, Any], skeleton: Skeleton) -> HumanMotion:
+def vicon_from_spec(spec: ViconHumanSpec, skeleton: Skeleton) -> HumanMotion:
     """A Vicon recording placed in the world, from a ``[human]`` table.
 
     ``start_s`` skips that much of the recording (it plays from that point at ``t = 0``);
     ``speed`` scales its time; ``smoothing`` is the smoothing-spline parameter of
-    :class:`~hrcsafe.human.motion.SampledMotion` (default 1e-3: the raw 100 Hz marker data
-    differentiated twice gives accelerations of hundreds of m/s^2 and, at gap edges and marker
-    glitches, speeds of up to 9 m/s; 0 interpolates exactly).
+    :class:`~hrcsafe.human.motion.SampledMotion` (0 interpolates exactly).
     """
     from hrcsafe.human.vicon import RecordingRegistry
-    from hrcsafe.sim.scenario import check_settings_table, number, vector
 
-    check_settings_table(spec, _VICON_KEYS, "human")
-    name = spec.get("recording")
-    if not isinstance(name, str) or not name:
-        raise ConfigError("human.recording", name, "the name of a recording (a CSV file stem)")
-    registry = RecordingRegistry.discover(spec.get("data_dir"))
-    rec = registry.load(name, skeleton)
-    offset = RigidTransform.from_rpy_xyz(
-        np.radians(vector(spec, "offset_rpy_deg", "human", default=(0.0, 0.0, 0.0))),
-        vector(spec, "offset_xyz", "human", default=(0.0, 0.0, 0.0)),
-    )
-    speed = number(spec, "speed", "human", default=1.0, positive=True)
-    start = number(spec, "start_s", "human", default=0.0, nonneg=True)
-    if start >= rec.duration:
+    registry = RecordingRegistry.discover(spec.data_dir or None)
+    try:
+        rec = registry.load(spec.recording, skeleton)
+    except ConfigError as exc:
+        raise exc.rekeyed("recording", "human.recording") from None
+    offset = RigidTransform.from_rpy_xyz(np.radians(spec.offset_rpy_deg), spec.offset_xyz)
+    if spec.start_s >= rec.duration:
         raise ConfigError(
-            "human.start_s", start, f"a time within the recording ({rec.duration:.1f} s)"
+            "human.start_s", spec.start_s, f"a time within the recording ({rec.duration:.1f} s)"
         )
-    smoothing = number(spec, "smoothing", "human", default=1e-3, nonneg=True) or None
-    return rec.motion(offset, time_offset=-start / speed, speed=speed, smoothing=smoothing)
+    return rec.motion(
+        offset,
+        time_offset=-spec.start_s / spec.speed,
+        speed=spec.speed,
+        smoothing=spec.smoothing or None,
+    )
 
 
-def build_human(
-    spec: dict[str, Any], skeleton: Skeleton, world_to_base: RigidTransform
-) -> HumanMotion:
+def build_human(spec: HumanSpec, skeleton: Skeleton, world_to_base: RigidTransform) -> HumanMotion:
     """The ground-truth motion of a scenario's ``[human]`` table, in the robot base frame."""
-    kind = spec.get("kind", "none")
-    if kind == "none":
-        return NoHuman(skeleton)
-    if kind == "scripted":
+    if isinstance(spec, ScriptedHumanSpec):
         return FramedMotion(scripted_from_spec(spec, skeleton), world_to_base)
-    if kind == "vicon":
+    if isinstance(spec, ViconHumanSpec):
         return FramedMotion(vicon_from_spec(spec, skeleton), world_to_base)
-    raise ConfigError("human.kind", kind, f"one of {', '.join(HUMAN_KINDS)}")
+    return NoHuman(skeleton)
 
 
 class GroundTruthPerception:
@@ -279,10 +242,7 @@ def build_perception(
 ) -> Perception:
     """``ground_truth`` or ``cameras`` perception for a run (``ds``: the controller's D_s [m])."""
     if mode == "ground_truth":
-        lat = float(scenario.tracking.get("latency_s", 0.0))
-        if lat < 0:
-            raise ConfigError("tracking.latency_s", lat, "a latency >= 0 s")
-        return GroundTruthPerception(motion, lat)
+        return GroundTruthPerception(motion, scenario.tracking.latency_s)
     if mode == "cameras":
         from hrcsafe.sim.tracking_chain import CameraPerception
 

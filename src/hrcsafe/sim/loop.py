@@ -42,7 +42,6 @@ from hrcsafe.settings import (
     LoopSettings,
     controller_settings,
     loop_settings,
-    override,
 )
 from hrcsafe.sim.humans import Perception, build_human, build_perception
 from hrcsafe.sim.metrics import (
@@ -103,13 +102,14 @@ def make_controller(
     skeleton: Skeleton,
     path: CartesianPath,
     settings: ControllerSettings,
-    baseline: dict[str, Any] | None = None,
+    ssm: SsmSettings | None = None,
+    zones: ZoneSettings | None = None,
 ) -> Controller:
     """Controller ``name``.
 
-    ``cbf``: the barrier safety filter; ``ssm``: ISO/TS 15066 speed and separation monitoring;
-    ``zones``: green/yellow/red zones; ``none``: the nominal controller alone. ``baseline`` holds
-    overrides of :class:`~hrcsafe.control.baselines.SsmSettings` or ``ZoneSettings``.
+    ``cbf``: the barrier safety filter; ``ssm``: ISO/TS 15066 speed and separation monitoring
+    (``ssm``: its settings); ``zones``: green/yellow/red zones (``zones``); ``none``: the
+    nominal controller alone.
     """
     if name == "cbf":
         return SafetyController(robot, skeleton, path, settings)
@@ -117,8 +117,9 @@ def make_controller(
         inner = SafetyController(robot, skeleton, path, settings, use_barriers=False)
         if name == "none":
             return inner
-        law_cls = SsmSettings if name == "ssm" else ZoneSettings
-        law = override(law_cls(), baseline or {}, name)
+        law: SsmSettings | ZoneSettings = (
+            (ssm or SsmSettings()) if name == "ssm" else (zones or ZoneSettings())
+        )
         ctrl = SpeedScalingController(name, inner, skeleton, law)
         return ctrl
     raise ConfigError("controller", name, f"one of {', '.join(CONTROLLERS)}")
@@ -215,10 +216,11 @@ def simulate(
         skeleton,
         path,
         cset,
-        scenario.baselines.get(controller) if controller in ("ssm", "zones") else None,
+        scenario.ssm,
+        scenario.zones,
     )
     percept: Perception = build_perception(
-        perception or str(scenario.tracking.get("mode", "ground_truth")),
+        perception or scenario.tracking.mode,
         motion,
         skeleton,
         robot,

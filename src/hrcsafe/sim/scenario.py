@@ -2,15 +2,19 @@
 
 The format is documented in ``docs/scenarios.md``.  Built-in scenarios are TOML files shipped in
 ``hrcsafe/scenarios/``; :func:`load_scenario` accepts a built-in name or a file path.  Every
-value is validated where it is read: a missing or negative parameter raises
-:class:`~hrcsafe.errors.ScenarioError` naming the key and what would be valid.
+table is parsed strictly when the file is read, whatever the run will use of it: each table is
+a validated settings class (:mod:`hrcsafe.config`), so an unknown key, a missing required value
+or a value of the wrong type or out of range raises :class:`~hrcsafe.errors.ScenarioError`
+naming the full key (``tracking.cameras[1].rate_hz``) and what would be valid.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -18,48 +22,330 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hrcsafe.config import (
+    Instance,
+    Settings,
+    choice,
+    custom,
+    flag,
+    from_table,
+    instance,
+    integer,
+    number,
+    numbers,
+    optional,
+    points,
+    sequence,
+    split_table,
+    text,
+    windows,
+)
+from hrcsafe.control.baselines import SsmSettings, ZoneSettings
 from hrcsafe.errors import ConfigError, ScenarioError
 from hrcsafe.geometry.transforms import RigidTransform
+from hrcsafe.runtime.settings import EstimatorSettings
+from hrcsafe.settings import DEFAULT_CONTROLLER, DEFAULT_LOOP, ControllerSettings, LoopSettings
 
 FloatArray = NDArray[np.float64]
 
-_TOP_KEYS = {
-    "name",
-    "description",
-    "duration_s",
-    "robot",
-    "path",
-    "human",
-    "controller",
-    "loop",
-    "tracking",
-    "seed",
+#: Largest extent [m] of any position in a scenario (a sanity bound for files).
+WORKSPACE_M = 10.0
+#: Longest simulated run [s] (the run's logs are kept in memory at 1 ms).
+MAX_DURATION_S = 600.0
+
+
+@dataclass(frozen=True)
+class RobotSpec(Settings):
+    """``[robot]``: which arm, where, and the IK seed for the start of the path.
+
+    Attributes
+    ----------
+    name : str
+        A robot with a capsule file (``hrcsafe.robot.model.available_robots()``).
+    capsule_file : str
+        Your own capsule file ("" for the packaged one).
+    base_xyz, base_rpy_deg : tuple of 3 float
+        The base pose in the world [m, deg].
+    q_seed : tuple of float
+        IK seed for the first path point [rad] (empty: mid-range).
+    """
+
+    section = "robot"
+
+    name: str = text("ur5")
+    capsule_file: str = text("", empty=True)
+    base_xyz: tuple[float, ...] = numbers(
+        (0.0, 0.0, 0.0), n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m"
+    )
+    base_rpy_deg: tuple[float, ...] = numbers((0.0, 0.0, 0.0), n=3, lo=-360, hi=360, unit="deg")
+    q_seed: tuple[float, ...] = numbers((), lo=-10.0, hi=10.0, n_max=32, unit="rad")
+
+    @property
+    def base(self) -> RigidTransform:
+        """Base -> world transform."""
+        return RigidTransform.from_rpy_xyz(np.radians(self.base_rpy_deg), self.base_xyz)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PathSpec(Settings):
+    """``[path]``: the nominal end-effector path (world frame).
+
+    Attributes
+    ----------
+    waypoints : FloatArray, shape (n, 3)
+        At least two points [m]; a C2 spline runs through them.
+    orientation_rpy_deg : tuple of 3 float
+        Fixed tool orientation [deg] (default: pointing down).
+    speed : float
+        Cruise speed along the path [m/s].
+    ramp_s : float
+        Acceleration and deceleration ramps [s].
+    """
+
+    section = "path"
+
+    waypoints: FloatArray = points(lo=-WORKSPACE_M, hi=WORKSPACE_M, n_min=2)
+    orientation_rpy_deg: tuple[float, ...] = numbers(
+        (180.0, 0.0, 0.0), n=3, lo=-360, hi=360, unit="deg"
+    )
+    speed: float = number(lo=1e-3, hi=5.0, unit="m/s")
+    ramp_s: float = number(0.5, lo=0.0, hi=10.0, lo_open=True, unit="s")
+
+    @property
+    def orientation_rpy(self) -> tuple[float, float, float]:
+        """The orientation in radians."""
+        r, p, y = (math.radians(v) for v in self.orientation_rpy_deg)
+        return (r, p, y)
+
+
+@dataclass(frozen=True)
+class NoHumanSpec(Settings):
+    """``[human] kind = "none"``: an empty workspace."""
+
+    section = "human"
+
+    kind: str = choice("none", options=("none",))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScriptedHumanSpec(Settings):
+    """``[human] kind = "scripted"``: a standing person reaching with the right hand
+    (:class:`~hrcsafe.human.scripted.ScriptedReach`; unset values take its defaults).
+
+    Attributes
+    ----------
+    pelvis_xyz, target_xyz : tuple of 3 float
+        Where the person stands and the point the right hand reaches [m].
+    yaw_deg : float
+        Facing direction [deg] (180: facing the robot at the origin).
+    start_s, hold_s, pause_s : float
+        When the reach starts, how long the hand holds, the rest between reaches [s].
+    reach_s, peak_speed, withdraw_s : float
+        Reach duration [s] or peak hand speed [m/s]; withdrawal duration [s].
+    repeats : int
+        Number of reaches.
+    """
+
+    section = "human"
+
+    kind: str = choice("scripted", options=("scripted",))
+    pelvis_xyz: tuple[float, ...] = numbers(n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m")
+    target_xyz: tuple[float, ...] = numbers(n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m")
+    yaw_deg: float | None = optional(number(lo=-360.0, hi=360.0, unit="deg"))
+    start_s: float | None = optional(number(lo=0.0, hi=MAX_DURATION_S, unit="s"))
+    reach_s: float | None = optional(number(lo=0.0, hi=60.0, lo_open=True, unit="s"))
+    peak_speed: float | None = optional(number(lo=0.0, hi=10.0, lo_open=True, unit="m/s"))
+    hold_s: float | None = optional(number(lo=0.0, hi=MAX_DURATION_S, unit="s"))
+    withdraw_s: float | None = optional(number(lo=0.0, hi=60.0, lo_open=True, unit="s"))
+    repeats: int | None = optional(integer(lo=1, hi=1000))
+    pause_s: float | None = optional(number(lo=0.0, hi=MAX_DURATION_S, unit="s"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ViconHumanSpec(Settings):
+    """``[human] kind = "vicon"``: a recorded person (:mod:`hrcsafe.human.vicon`).
+
+    Attributes
+    ----------
+    recording : str
+        A file name (without ``.csv``) in the data directory.
+    data_dir : str
+        The data directory ("" to search the default places, ``$HRCSAFE_DATA_DIR`` first).
+    offset_xyz, offset_rpy_deg : tuple of 3 float
+        Where the recording's origin sits in the world [m, deg].
+    start_s : float
+        Start this far into the recording [s].
+    speed : float
+        Time scaling of the motion.
+    smoothing : float
+        Smoothing-spline parameter of :class:`~hrcsafe.human.motion.SampledMotion` (0:
+        interpolate the raw data exactly).  The raw 100 Hz marker data differentiated twice
+        give accelerations of hundreds of m/s^2 and, at gap edges and marker glitches, speeds
+        of up to 9 m/s.
+    """
+
+    section = "human"
+
+    kind: str = choice("vicon", options=("vicon",))
+    recording: str = text()
+    data_dir: str = text("", empty=True)
+    offset_xyz: tuple[float, ...] = numbers(
+        (0.0, 0.0, 0.0), n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m"
+    )
+    offset_rpy_deg: tuple[float, ...] = numbers(
+        (0.0, 0.0, 0.0), n=3, lo=-360.0, hi=360.0, unit="deg"
+    )
+    start_s: float = number(0.0, lo=0.0, hi=3600.0, unit="s")
+    speed: float = number(1.0, lo=0.0, hi=10.0, lo_open=True)
+    smoothing: float = number(1e-3, lo=0.0, hi=1.0)
+
+
+HumanSpec = NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec
+_HUMAN_KINDS: dict[str, type[Settings]] = {
+    "none": NoHumanSpec,
+    "scripted": ScriptedHumanSpec,
+    "vicon": ViconHumanSpec,
 }
 
 
-@dataclass(frozen=True, eq=False)
-class RobotSpec:
-    """``[robot]``: which arm, where, and the IK seed for the start of the path."""
-
-    name: str
-    capsule_file: str
-    base: RigidTransform
-    q_seed: tuple[float, ...]
-
-
-@dataclass(frozen=True, eq=False)
-class PathSpec:
-    """``[path]``: waypoints [m] (world frame), fixed orientation, cruise speed [m/s], ramp [s]."""
-
-    waypoints: FloatArray
-    orientation_rpy: tuple[float, float, float]
-    speed: float
-    ramp_s: float
+def _human(key: str, value: Any) -> HumanSpec:
+    if isinstance(value, NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec):
+        return value
+    if not isinstance(value, Mapping):
+        raise ConfigError(key, value, "a [human] table")
+    kind = value.get("kind", "none")
+    cls = _HUMAN_KINDS.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise ConfigError(f"{key}.kind", kind, f"one of {', '.join(map(repr, _HUMAN_KINDS))}")
+    return from_table(cls, value, key)  # type: ignore[return-value]
 
 
-@dataclass(frozen=True, eq=False)
-class Scenario:
-    """A parsed scenario.
+@dataclass(frozen=True)
+class CameraSpec(Settings):
+    """One ``[[tracking.cameras]]`` table: a simulated skeleton camera.  Unset values take
+    those of the default camera pair (:func:`hrcsafe.sim.cameras.default_camera_pair`: the
+    first table the main camera's, the others the secondary's).
+
+    Attributes
+    ----------
+    id : str
+        Camera name (default ``camera<k>``).
+    eye, target : tuple of 3 float
+        Camera position and the point it looks at [m], in the robot base frame.
+    rate_hz, phase_s : float
+        Capture rate [Hz] and time of the first capture [s].
+    latency_s, latency_jitter_s, clock_jitter_s : float
+        Latency from capture to arrival, its standard deviation, and the capture-time jitter
+        [s].
+    noise_factor : float
+        Noise standard deviations relative to the paper's R (the main camera 1, the others
+        ``tracking.secondary_noise_factor``).
+    loss_windows, stuck_windows : list of [t0, t1]
+        Capture-time windows [s] without frames / with repeated frames.
+    outlier_probability : float
+        Probability per joint and frame of an outlier jump.
+    occlusion : bool
+        Hide joints by line of sight.
+    """
+
+    section = "tracking.camera"
+
+    id: str | None = optional(text())
+    eye: tuple[float, ...] | None = optional(
+        numbers(n=3, lo=-2 * WORKSPACE_M, hi=2 * WORKSPACE_M, unit="m")
+    )
+    target: tuple[float, ...] | None = optional(
+        numbers(n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m")
+    )
+    rate_hz: float | None = optional(number(lo=0.0, hi=1000.0, lo_open=True, unit="Hz"))
+    phase_s: float | None = optional(number(lo=0.0, hi=10.0, unit="s"))
+    latency_s: float | None = optional(number(lo=0.0, hi=1.0, unit="s"))
+    latency_jitter_s: float | None = optional(number(lo=0.0, hi=0.5, unit="s"))
+    clock_jitter_s: float | None = optional(number(lo=0.0, hi=0.5, unit="s"))
+    noise_factor: float | None = optional(number(lo=0.0, hi=100.0, lo_open=True))
+    loss_windows: tuple[tuple[float, float], ...] = windows(hi=MAX_DURATION_S + 60.0)
+    stuck_windows: tuple[tuple[float, float], ...] = windows(hi=MAX_DURATION_S + 60.0)
+    outlier_probability: float = number(0.0, lo=0.0, hi=1.0)
+    occlusion: bool = flag(True)
+
+
+@dataclass(frozen=True)
+class TrackingSpec(Settings):
+    """``[tracking]``: how the controller perceives the person.
+
+    Attributes
+    ----------
+    mode : {"ground_truth", "cameras"}
+        The true human state, or the simulated camera tracking chain
+        (:mod:`hrcsafe.sim.perception`).
+    latency_s : float
+        Delay [s] of the ground-truth perception.
+    cameras : tuple of CameraSpec or None
+        The simulated cameras (``None``: the default pair); the first is the main camera.
+    secondary_noise_factor : float or None
+        Noise standard deviation of the non-main cameras relative to the paper's R (``None``:
+        :data:`hrcsafe.sim.cameras.SECONDARY_NOISE_FACTOR`).
+    calibration_s : float
+        Duration [s] of the standing-still recording used for eq. 18 and the bone reference.
+    marker_xyz : tuple of 3 float
+        Position [m] of the calibration marker in the robot base frame (axes aligned with it).
+    marker_noise_m, marker_noise_deg : float
+        Noise of the marker detection in the main camera (position [m], angle [deg]).
+    warmup_s : float
+        The cameras and filters run this long [s] before the robot starts (the person standing
+        in its start pose), so that the controller has a converged estimate at t = 0.
+    estimator : EstimatorSettings
+        The runtime's estimator (its keys share the ``[tracking]`` table:
+        ``bones_epsilon_m``, ``stop_margin_m``, ``[tracking.fusion]``, ``[tracking.gates]``,
+        ``[tracking.process]``).
+    """
+
+    section = "tracking"
+
+    mode: str = choice("ground_truth", options=("ground_truth", "cameras"))
+    latency_s: float = number(0.0, lo=0.0, hi=1.0, unit="s")
+    cameras: tuple[CameraSpec, ...] | None = optional(
+        sequence(Instance(CameraSpec), n_min=1, n_max=16)
+    )
+    secondary_noise_factor: float | None = optional(number(lo=0.0, hi=100.0, lo_open=True))
+    calibration_s: float = number(1.0, lo=0.0, hi=60.0, lo_open=True, unit="s")
+    marker_xyz: tuple[float, ...] = numbers(
+        (0.3, -0.3, 0.0), n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m"
+    )
+    marker_noise_m: float = number(0.002, lo=0.0, hi=0.1, unit="m")
+    marker_noise_deg: float = number(0.2, lo=0.0, hi=10.0, unit="deg")
+    warmup_s: float = number(0.5, lo=0.0, hi=10.0, unit="s")
+    estimator: EstimatorSettings = instance(EstimatorSettings, factory=EstimatorSettings)
+
+    def check(self) -> None:
+        if self.cameras is not None:
+            ids = [c.id or f"camera{k}" for k, c in enumerate(self.cameras)]
+            if len(set(ids)) != len(ids):
+                raise ConfigError("tracking.cameras", ids, "unique camera ids")
+
+
+def _tracking(key: str, value: Any) -> TrackingSpec:
+    if isinstance(value, TrackingSpec):
+        return value
+    own, est = split_table(value, key, TrackingSpec, EstimatorSettings)
+    own.pop("estimator", None)
+    if "estimator" in est:
+        raise ConfigError(f"{key}.estimator", est["estimator"], "the estimator's own keys")
+    estimator = from_table(EstimatorSettings, est, key)
+    return from_table(TrackingSpec, own, key, extra={"estimator": estimator})
+
+
+def _overrides(cls: type[Settings], base: Settings) -> Any:
+    def convert(key: str, value: Any) -> dict[str, Any]:
+        from_table(cls, value, key, base=base)  # raises on any bad key or value
+        return dict(value)
+
+    return convert
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class Scenario(Settings):
+    """A parsed scenario (one TOML file; see the module docstring and ``docs/scenarios.md``).
 
     Attributes
     ----------
@@ -67,56 +353,86 @@ class Scenario:
         Identification.
     duration_s : float
         Simulated time [s].
-    robot : RobotSpec
-    path : PathSpec
-    human : dict
-        The ``[human]`` table (``kind = "scripted" | "vicon" | "none"`` plus its parameters),
-        validated by :func:`hrcsafe.sim.humans.build_human`.
-    controller, loop, tracking : dict
-        Overrides of the preset's settings and the tracking set-up.
-    baselines : dict
-        ``{"ssm": {...}, "zones": {...}}``: the ``[ssm]`` and ``[zones]`` tables (overrides of
-        :class:`~hrcsafe.control.baselines.SsmSettings` / ``ZoneSettings``).
     seed : int
         Seed for everything random in the run (camera noise, faults).
+    robot : RobotSpec
+    path : PathSpec
+    human : NoHumanSpec, ScriptedHumanSpec or ViconHumanSpec
+    controller, loop : dict
+        Overrides of the preset's :class:`~hrcsafe.settings.ControllerSettings` and
+        :class:`~hrcsafe.settings.LoopSettings` (checked when read; the preset is chosen when
+        the scenario runs).
+    tracking : TrackingSpec
+    ssm, zones : SsmSettings, ZoneSettings
+        The baselines' settings (``[ssm]``, ``[zones]``).
     source : str
         Where it was read from.
+    raw : dict
+        The file's data as read (for :meth:`to_toml` and :meth:`with_changes`).
     """
 
-    name: str
-    description: str
-    duration_s: float
-    robot: RobotSpec
-    path: PathSpec
-    human: dict[str, Any]
-    controller: dict[str, Any] = field(default_factory=dict)
-    loop: dict[str, Any] = field(default_factory=dict)
-    tracking: dict[str, Any] = field(default_factory=dict)
-    baselines: dict[str, dict[str, Any]] = field(default_factory=dict)
-    seed: int = 0
-    source: str = ""
-    raw: dict[str, Any] = field(default_factory=dict)
+    section = ""
+
+    name: str = text()
+    duration_s: float = number(lo=0.0, hi=MAX_DURATION_S, lo_open=True, unit="s")
+    path: PathSpec = instance(PathSpec)
+    description: str = text("", empty=True)
+    seed: int = integer(0, lo=0, hi=2**32 - 1)
+    robot: RobotSpec = instance(RobotSpec, factory=RobotSpec)
+    human: HumanSpec = custom(
+        NoHumanSpec(),
+        _human,
+        'a [human] table (kind = "none", "scripted" or "vicon")',
+        bad={"nan": math.nan, "inf": math.inf, "wrong_type": 1, "out_of_range": {"kind": "x"}},
+    )
+    controller: dict[str, Any] = custom(
+        None,
+        _overrides(ControllerSettings, DEFAULT_CONTROLLER),
+        "a [controller] table (hrcsafe.settings.ControllerSettings)",
+        bad={"nan": math.nan, "inf": math.inf, "wrong_type": 1, "out_of_range": {"alpha": -1}},
+        factory=dict,
+    )
+    loop: dict[str, Any] = custom(
+        None,
+        _overrides(LoopSettings, DEFAULT_LOOP),
+        "a [loop] table (hrcsafe.settings.LoopSettings)",
+        bad={"nan": math.nan, "inf": math.inf, "wrong_type": 1, "out_of_range": {"sim_dt": 1}},
+        factory=dict,
+    )
+    tracking: TrackingSpec = custom(
+        None,
+        _tracking,
+        "a [tracking] table",
+        bad={"nan": math.nan, "inf": math.inf, "wrong_type": 1, "out_of_range": {"mode": "x"}},
+        factory=TrackingSpec,
+    )
+    ssm: SsmSettings = instance(SsmSettings, factory=SsmSettings)
+    zones: ZoneSettings = instance(ZoneSettings, factory=ZoneSettings)
+    source: str = text("<string>", empty=True)
+    raw: dict[str, Any] = custom(
+        None,
+        lambda key, v: dict(v) if isinstance(v, Mapping) else _not_a_table(key, v),
+        "the file's data (a table)",
+        bad={"nan": math.nan, "inf": math.inf, "wrong_type": 1},
+        factory=dict,
+    )
 
     def to_toml(self, header: str = "") -> str:
         """The scenario as TOML text (``parse_scenario(s.to_toml())`` gives it back)."""
         from hrcsafe.io.toml_writer import dumps
 
-        data = dict(self.raw)
-        # fields that may have been replaced after parsing (dataclasses.replace)
-        data.update(name=self.name, duration_s=self.duration_s, seed=self.seed, human=self.human)
-        if self.description:
-            data["description"] = self.description
-        for key, table in (
-            ("controller", self.controller),
-            ("loop", self.loop),
-            ("tracking", self.tracking),
-            *self.baselines.items(),
-        ):
-            if table:
-                data[key] = table
-            else:
-                data.pop(key, None)
-        return dumps(data, header)
+        return dumps(self.raw, header)
+
+    def with_changes(self, **tables: Any) -> Scenario:
+        """A copy with top-level keys (``duration_s=4.5``) or whole tables
+        (``tracking={"mode": "cameras"}``) replaced, parsed and checked again."""
+        data = copy.deepcopy(self.raw)
+        data.update(copy.deepcopy(tables))
+        return parse_data(data, self.source)
+
+
+def _not_a_table(key: str, value: Any) -> dict[str, Any]:
+    raise ConfigError(key, value, "a table")
 
 
 def builtin_scenarios() -> list[str]:
@@ -135,7 +451,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 str(p),
                 f"an existing .toml file or a built-in name ({', '.join(builtin_scenarios())})",
             )
-        return parse_scenario(p.read_text(), str(p))
+        try:
+            text_ = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError("scenario", str(p), f"a readable UTF-8 TOML file ({exc})") from None
+        return parse_scenario(text_, str(p))
     name = str(name_or_path)
     if name not in builtin_scenarios():
         raise ScenarioError(
@@ -143,147 +463,27 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             name,
             f"a built-in scenario ({', '.join(builtin_scenarios())}) or a file path",
         )
-    text = resources.files("hrcsafe").joinpath(f"scenarios/{name}.toml").read_text()
-    return parse_scenario(text, f"builtin:{name}")
+    data = resources.files("hrcsafe").joinpath(f"scenarios/{name}.toml").read_text()
+    return parse_scenario(data, f"builtin:{name}")
 
 
-def _num(
-    table: dict[str, Any],
-    key: str,
-    prefix: str,
-    *,
-    default: float | None = None,
-    positive: bool = False,
-    nonneg: bool = False,
-) -> float:
-    name = f"{prefix}.{key}" if prefix else key
-    if key not in table:
-        if default is None:
-            raise ScenarioError(name, None, "a number (it is missing)")
-        return default
-    v = table[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ScenarioError(name, v, "a finite number")
-    if positive and not v > 0:
-        raise ScenarioError(name, v, "a number > 0")
-    if nonneg and v < 0:
-        raise ScenarioError(name, v, "a number >= 0")
-    return float(v)
-
-
-def vector(
-    table: dict[str, Any],
-    key: str,
-    prefix: str,
-    n: int = 3,
-    default: tuple[float, ...] | None = None,
-) -> tuple[float, ...]:
-    """Read a list of ``n`` finite numbers."""
-    if key not in table:
-        if default is None:
-            raise ScenarioError(f"{prefix}.{key}", None, f"a list of {n} numbers (it is missing)")
-        return default
-    v = table[key]
-    if (
-        not isinstance(v, list)
-        or len(v) != n
-        or not all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in v
-        )
-    ):
-        raise ScenarioError(f"{prefix}.{key}", v, f"a list of {n} finite numbers")
-    return tuple(float(x) for x in v)
-
-
-def number(table: dict[str, Any], key: str, prefix: str, **kw: Any) -> float:
-    """Read a finite number (``positive=True``/``nonneg=True`` for ranges, ``default=``)."""
-    return _num(table, key, prefix, **kw)
-
-
-def _rpy_radians(deg: tuple[float, ...]) -> tuple[float, float, float]:
-    r, p, y = (math.radians(v) for v in deg)
-    return (r, p, y)
-
-
-def _table(data: dict[str, Any], key: str, required: bool) -> dict[str, Any]:
-    v = data.get(key)
-    if v is None:
-        if required:
-            raise ScenarioError(key, None, f"a [{key}] table (it is missing)")
-        return {}
-    if not isinstance(v, dict):
-        raise ScenarioError(key, v, f"a [{key}] table")
-    return v
-
-
-def parse_scenario(text: str, source: str = "<string>") -> Scenario:
+def parse_scenario(text_: str, source: str = "<string>") -> Scenario:
     """Parse and validate scenario TOML text."""
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(text_)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("scenario", source, f"valid TOML ({exc})") from None
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise ScenarioError(
-            sorted(unknown)[0],
-            data[sorted(unknown)[0]],
-            f"one of the top-level keys {', '.join(sorted(_TOP_KEYS))}",
-        )
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ScenarioError("name", name, "a non-empty string")
-    duration = _num(data, "duration_s", "", positive=True)
-    r = _table(data, "robot", True)
-    robot = RobotSpec(
-        name=str(r.get("name", "ur5")),
-        capsule_file=str(r.get("capsule_file", "")),
-        base=RigidTransform.from_rpy_xyz(
-            np.radians(vector(r, "base_rpy_deg", "robot", default=(0.0, 0.0, 0.0))),
-            vector(r, "base_xyz", "robot", default=(0.0, 0.0, 0.0)),
-        ),
-        q_seed=tuple(float(x) for x in r.get("q_seed", [])),
-    )
-    p = _table(data, "path", True)
-    wps = p.get("waypoints")
-    if (
-        not isinstance(wps, list)
-        or len(wps) < 2
-        or not all(isinstance(w, list) and len(w) == 3 for w in wps)
-    ):
-        raise ScenarioError("path.waypoints", wps, "a list of >= 2 points [x, y, z] in m")
-    path = PathSpec(
-        waypoints=np.asarray(wps, dtype=float),
-        orientation_rpy=_rpy_radians(
-            vector(p, "orientation_rpy_deg", "path", default=(180.0, 0.0, 0.0))
-        ),
-        speed=_num(p, "speed", "path", positive=True),
-        ramp_s=_num(p, "ramp_s", "path", default=0.5, positive=True),
-    )
-    if not np.isfinite(path.waypoints).all():
-        raise ScenarioError("path.waypoints", wps, "finite coordinates")
-    human = _table(data, "human", False) or {"kind": "none"}
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError("seed", seed, "an integer >= 0")
-    return Scenario(
-        name=name,
-        description=str(data.get("description", "")),
-        duration_s=duration,
-        robot=robot,
-        path=path,
-        human=human,
-        controller=_table(data, "controller", False),
-        loop=_table(data, "loop", False),
-        tracking=_table(data, "tracking", False),
-        baselines={k: _table(data, k, False) for k in ("ssm", "zones")},
-        seed=seed,
-        source=source,
-        raw=data,
-    )
+    return parse_data(data, source)
 
 
-def check_settings_table(table: dict[str, Any], allowed: set[str], prefix: str) -> None:
-    """Raise :class:`ConfigError` for keys of ``table`` not in ``allowed``."""
-    for k, v in table.items():
-        if k not in allowed:
-            raise ConfigError(f"{prefix}.{k}", v, f"one of {', '.join(sorted(allowed))}")
+def parse_data(data: dict[str, Any], source: str = "<string>") -> Scenario:
+    """A :class:`Scenario` from the data of a TOML file (every table checked)."""
+    for reserved in ("source", "raw"):
+        if reserved in data:
+            raise ScenarioError(reserved, data[reserved], "not a key of a scenario file")
+    try:
+        return from_table(Scenario, data, "", extra={"source": source, "raw": data})
+    except ScenarioError:
+        raise
+    except ConfigError as exc:
+        raise ScenarioError(exc.key, exc.value, exc.expected) from None

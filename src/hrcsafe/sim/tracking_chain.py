@@ -51,178 +51,93 @@ from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.sim.humans import joint_positions_many
-from hrcsafe.tracking.bank import FusionCamera, FusionSettings, GateSettings, TrackerBank
-from hrcsafe.tracking.cameras import CameraConfig, SimulatedCamera, default_camera_pair, look_at
+from hrcsafe.sim.scenario import TrackingSpec
+from hrcsafe.tracking.bank import TrackerBank
+from hrcsafe.tracking.cameras import (
+    DEFAULT_CAMERA_TARGET,
+    SECONDARY_NOISE_FACTOR,
+    CameraConfig,
+    SimulatedCamera,
+    default_camera_pair,
+    look_at,
+)
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import PAPER_LKF_R
 from hrcsafe.tracking.qekf import PAPER_EKF_R
+from hrcsafe.tracking.settings import FusionCamera
 from hrcsafe.tracking.stuck import FrozenFrameFilter
 
 FloatArray = NDArray[np.float64]
 
-_TRACKING_KEYS = {
-    "mode",
-    "timeout_s",
-    "bones_epsilon_m",
-    "calibration_s",
-    "marker_xyz",
-    "marker_noise_m",
-    "marker_noise_deg",
-    "secondary_noise_factor",
-    "cameras",
-    "latency_s",
-    "warmup_s",
-    "reinit_after_s",
-    "stop_margin_m",
-}
-_CAMERA_KEYS = {
-    "id",
-    "eye",
-    "target",
-    "rate_hz",
-    "phase_s",
-    "latency_s",
-    "latency_jitter_s",
-    "clock_jitter_s",
-    "noise_factor",
-    "loss_windows",
-    "stuck_windows",
-    "outlier_probability",
-    "occlusion",
-}
-
 
 @dataclass(frozen=True)
 class TrackingSetup:
-    """The tracking chain's settings (a scenario's ``[tracking]`` table).
+    """The tracking chain of a run: the scenario's ``[tracking]`` table with its cameras made.
 
     Attributes
     ----------
+    spec : TrackingSpec
+        The ``[tracking]`` table (set-up, marker, warm-up, the estimator's settings).
     cameras : tuple of CameraConfig
         The simulated cameras; the first is the main camera (K_A).
     noise_factors : tuple of float
         Each camera's noise standard deviation relative to the paper's R (the bank is told the
         matching covariances: per-camera noise).
-    timeout_s : float
-        No frame for this long -> the human state is invalid and the robot brakes.
-    bones_epsilon_m : float
-        Skeleton Bones threshold :math:`\\epsilon` [m].
-    calibration_s : float
-        Duration [s] of the standing-still recording used for eq. 18 and the bone reference.
-    marker_xyz : tuple of float
-        Position [m] of the calibration marker in the robot base frame (axes aligned with it).
-    marker_noise_m, marker_noise_deg : float
-        Noise of the marker detection in the main camera (position [m], angle [deg]).
-    warmup_s : float
-        The cameras and filters run this long [s] before the robot starts (the person standing
-        in its start pose), so that the controller has a converged estimate at t = 0.
-    reinit_after_s : float
-        A joint without an accepted measurement for this long [s] is re-initialised from its
-        next measurement (must be shorter than ``timeout_s``, or a joint whose measurements a
-        gate keeps rejecting would time out and stop the robot before it can recover).
-    stop_margin_m : float
-        Extra distance [m] beyond ``ds`` within which a hidden body part's bound stops the robot.
     """
 
+    spec: TrackingSpec
     cameras: tuple[CameraConfig, ...]
     noise_factors: tuple[float, ...]
-    timeout_s: float = 0.2
-    bones_epsilon_m: float = 0.03
-    calibration_s: float = 1.0
-    marker_xyz: tuple[float, float, float] = (0.3, -0.3, 0.0)
-    marker_noise_m: float = 0.002
-    marker_noise_deg: float = 0.2
-    warmup_s: float = 0.5
-    reinit_after_s: float = 0.1
-    stop_margin_m: float = 0.1
 
 
-def _windows(value: Any, key: str) -> tuple[tuple[float, float], ...]:
-    if not isinstance(value, list) or not all(isinstance(w, list) and len(w) == 2 for w in value):
-        raise ConfigError(key, value, "a list of [t0, t1] windows [s]")
-    return tuple((float(a), float(b)) for a, b in value)
-
-
-def tracking_setup(table: dict[str, Any], seed: int) -> TrackingSetup:
-    """Build and validate the tracking set-up from a scenario's ``[tracking]`` table."""
-    from hrcsafe.sim.scenario import check_settings_table, number, vector
-
-    check_settings_table(table, _TRACKING_KEYS, "tracking")
-    factor2 = number(table, "secondary_noise_factor", "tracking", default=3.0, positive=True)
+def tracking_setup(spec: TrackingSpec, seed: int) -> TrackingSetup:
+    """The simulated cameras of a ``[tracking]`` table (unset camera values: the default pair's,
+    the first table the main camera's, the others the secondary's)."""
+    factor2 = (
+        SECONDARY_NOISE_FACTOR
+        if spec.secondary_noise_factor is None
+        else spec.secondary_noise_factor
+    )
     main, secondary = default_camera_pair(seed=seed, secondary_noise_factor=factor2)
+    if spec.cameras is None:
+        return TrackingSetup(spec, (main, secondary), (1.0, factor2))
     cams: list[CameraConfig] = []
     factors: list[float] = []
-    specs = table.get("cameras")
-    if specs is None:
-        cams, factors = [main, secondary], [1.0, factor2]
-    else:
-        if not isinstance(specs, list) or not specs:
-            raise ConfigError("tracking.cameras", specs, "a list of [[tracking.cameras]] tables")
-        defaults = [main, secondary]
-        for k, spec in enumerate(specs):
-            key = f"tracking.cameras[{k}]"
-            if not isinstance(spec, dict):
-                raise ConfigError(key, spec, "a table")
-            check_settings_table(spec, _CAMERA_KEYS, key)
-            base = defaults[min(k, 1)]
-            f = number(spec, "noise_factor", key, default=1.0 if k == 0 else factor2, positive=True)
-            pose = base.pose
-            if "eye" in spec or "target" in spec:
-                pose = look_at(
-                    vector(spec, "eye", key, default=tuple(base.pose.translation)),
-                    vector(spec, "target", key, default=(0.45, 0.0, 0.35)),
-                )
-            occl = spec.get("occlusion", True)
-            if not isinstance(occl, bool):
-                raise ConfigError(f"{key}.occlusion", occl, "true or false")
-            cams.append(
-                CameraConfig(
-                    camera_id=str(spec.get("id", f"camera{k}")),
-                    pose=pose,
-                    rate_hz=number(spec, "rate_hz", key, default=base.rate_hz, positive=True),
-                    phase_s=number(spec, "phase_s", key, default=base.phase_s, nonneg=True),
-                    latency_s=number(spec, "latency_s", key, default=base.latency_s, nonneg=True),
-                    latency_jitter_s=number(
-                        spec, "latency_jitter_s", key, default=base.latency_jitter_s, nonneg=True
-                    ),
-                    clock_jitter_s=number(
-                        spec, "clock_jitter_s", key, default=base.clock_jitter_s, nonneg=True
-                    ),
-                    position_cov=f * f * np.diag(PAPER_LKF_R),
-                    quaternion_cov=f * f * np.diag(PAPER_EKF_R),
-                    calibration_error=base.calibration_error,
-                    loss_windows=_windows(spec.get("loss_windows", []), f"{key}.loss_windows"),
-                    stuck_windows=_windows(spec.get("stuck_windows", []), f"{key}.stuck_windows"),
-                    outlier_probability=number(
-                        spec, "outlier_probability", key, default=0.0, nonneg=True
-                    ),
-                    occlusion=occl,
-                    seed=seed + 11 * k,
-                )
+    defaults = [main, secondary]
+    for k, cam in enumerate(spec.cameras):
+        base = defaults[min(k, 1)]
+        f = cam.noise_factor if cam.noise_factor is not None else (1.0 if k == 0 else factor2)
+        pose = base.pose
+        if cam.eye is not None or cam.target is not None:
+            pose = look_at(
+                cam.eye if cam.eye is not None else tuple(base.pose.translation),
+                cam.target if cam.target is not None else DEFAULT_CAMERA_TARGET,
             )
-            factors.append(f)
-        ids = [c.camera_id for c in cams]
-        if len(set(ids)) != len(ids):
-            raise ConfigError("tracking.cameras", ids, "unique camera ids")
-    timeout = number(table, "timeout_s", "tracking", default=0.2, positive=True)
-    reinit = number(table, "reinit_after_s", "tracking", default=0.1, positive=True)
-    if reinit >= timeout:
-        raise ConfigError(
-            "tracking.reinit_after_s", reinit, f"a time < tracking.timeout_s = {timeout} s"
+
+        def pick(value: float | None, default: float) -> float:
+            return default if value is None else value
+
+        cams.append(
+            CameraConfig(
+                camera_id=cam.id or f"camera{k}",
+                pose=pose,
+                rate_hz=pick(cam.rate_hz, base.rate_hz),
+                phase_s=pick(cam.phase_s, base.phase_s),
+                latency_s=pick(cam.latency_s, base.latency_s),
+                latency_jitter_s=pick(cam.latency_jitter_s, base.latency_jitter_s),
+                clock_jitter_s=pick(cam.clock_jitter_s, base.clock_jitter_s),
+                position_cov=f * f * np.diag(PAPER_LKF_R),
+                quaternion_cov=f * f * np.diag(PAPER_EKF_R),
+                calibration_error=base.calibration_error,
+                loss_windows=cam.loss_windows,
+                stuck_windows=cam.stuck_windows,
+                outlier_probability=cam.outlier_probability,
+                occlusion=cam.occlusion,
+                seed=seed + 11 * k,
+            )
         )
-    return TrackingSetup(
-        cameras=tuple(cams),
-        noise_factors=tuple(factors),
-        timeout_s=timeout,
-        bones_epsilon_m=number(table, "bones_epsilon_m", "tracking", default=0.03, nonneg=True),
-        calibration_s=number(table, "calibration_s", "tracking", default=1.0, positive=True),
-        marker_xyz=vector(table, "marker_xyz", "tracking", default=(0.3, -0.3, 0.0)),  # type: ignore[arg-type]
-        marker_noise_m=number(table, "marker_noise_m", "tracking", default=0.002, nonneg=True),
-        marker_noise_deg=number(table, "marker_noise_deg", "tracking", default=0.2, nonneg=True),
-        warmup_s=number(table, "warmup_s", "tracking", default=0.5, nonneg=True),
-        reinit_after_s=reinit,
-        stop_margin_m=number(table, "stop_margin_m", "tracking", default=0.1, nonneg=True),
-    )
+        factors.append(f)
+    return TrackingSetup(spec, tuple(cams), tuple(factors))
 
 
 class _Delayed:
@@ -280,11 +195,11 @@ def calibrate(
     setup: TrackingSetup, motion: HumanMotion, skeleton: Skeleton, seed: int
 ) -> Calibration:
     """Simulate the set-up: eq. 18 between cameras, eq. 20 through a marker, bone reference."""
-    still = _Frozen(motion, setup.calibration_s)
+    still = _Frozen(motion, setup.spec.calibration_s)
     frames: dict[str, list[SkeletonFrame]] = {}
     for cfg in setup.cameras:
         cam = SimulatedCamera(cfg, still, None, skeleton)
-        frames[cfg.camera_id] = cam.poll(setup.calibration_s + 1.0)
+        frames[cfg.camera_id] = cam.poll(setup.spec.calibration_s + 1.0)
     main_id = setup.cameras[0].camera_id
     main = frames[main_id]
     if not main:
@@ -292,12 +207,12 @@ def calibrate(
     rng = np.random.default_rng(seed + 1234)
     # eq. 20: the marker's pose as the main camera detects it (with noise), and as it sits on
     # the table in the robot frame
-    marker_in_robot = RigidTransform(np.eye(3), np.asarray(setup.marker_xyz, dtype=float))
+    marker_in_robot = RigidTransform(np.eye(3), np.asarray(setup.spec.marker_xyz, dtype=float))
     main_pose = setup.cameras[0].pose
     true_marker_in_cam = main_pose.inverse() @ marker_in_robot
     noise_rot = RigidTransform.from_rpy_xyz(
-        np.radians(rng.normal(0.0, setup.marker_noise_deg, 3)),
-        rng.normal(0.0, setup.marker_noise_m, 3),
+        np.radians(rng.normal(0.0, setup.spec.marker_noise_deg, 3)),
+        rng.normal(0.0, setup.spec.marker_noise_m, 3),
     )
     marker_in_cam = setup.cameras[0].calibration_error @ noise_rot @ true_marker_in_cam
     main_to_robot = camera_to_robot(marker_in_cam, marker_in_robot)
@@ -350,7 +265,7 @@ class CameraPerception:
         self.motion = motion
         self.skeleton = skeleton
         self.robot = robot
-        self.setup = tracking_setup(dict(scenario.tracking), int(scenario.seed))
+        self.setup = tracking_setup(scenario.tracking, int(scenario.seed))
         self.calibration = calibrate(self.setup, motion, skeleton, int(scenario.seed))
         fusion_cams = {
             cfg.camera_id: FusionCamera(
@@ -363,11 +278,12 @@ class CameraPerception:
         self.bank = TrackerBank(
             skeleton,
             fusion_cams,
-            gates=GateSettings(reinit_after_s=self.setup.reinit_after_s),
-            fusion=FusionSettings(timeout_s=self.setup.timeout_s),
+            process=self.setup.spec.estimator.process,
+            gates=self.setup.spec.estimator.gates,
+            fusion=self.setup.spec.estimator.fusion,
         )
         # camera/filter time runs ``warmup_s`` ahead of the loop's time (see TrackingSetup)
-        self._w = self.setup.warmup_s
+        self._w = self.setup.spec.warmup_s
         seen = _Delayed(motion, self._w)
         self._q: FloatArray = np.zeros(robot.nv)
         self._caps: tuple[FloatArray, FloatArray, FloatArray] | None = None
@@ -419,7 +335,10 @@ class CameraPerception:
             self._invalid_s += dt
             return est
         pos, n_corr = correct_bones(
-            est.positions, est.joint_valid, self.calibration.bones, self.setup.bones_epsilon_m
+            est.positions,
+            est.joint_valid,
+            self.calibration.bones,
+            self.setup.spec.estimator.bones_epsilon_m,
         )
         self._bones_corrected += n_corr
         out = HumanState(
@@ -444,7 +363,7 @@ class CameraPerception:
         sk = self.skeleton
         a, b = self.robot.capsules_at(self._q)
         r = self.robot.capsules.radius
-        limit = self.ds + self.setup.stop_margin_m
+        limit = self.ds + self.setup.spec.estimator.stop_margin_m
         for j in np.flatnonzero(missing):
             reach = 0.0
             k = int(j)

@@ -43,22 +43,20 @@ import enum
 import math
 from bisect import bisect_right
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import chdtri
 
 from hrcsafe.errors import ConfigError, SensorFrameError, TrackingError
-from hrcsafe.geometry.transforms import RigidTransform, matrix_to_quat
+from hrcsafe.geometry.transforms import matrix_to_quat
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.tracking import _kernels, lkf, qekf
 from hrcsafe.tracking.frames import QUATERNION_NORM_TOLERANCE, SkeletonFrame, validate_frame
-from hrcsafe.tracking.lkf import PAPER_LKF_R, LkfSettings
-from hrcsafe.tracking.qekf import PAPER_EKF_R, EkfSettings
+from hrcsafe.tracking.settings import FusionCamera, FusionSettings, GateSettings, ProcessSettings
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -68,164 +66,6 @@ _INVALID_EKF_ROW = np.array([1.0, 0.0, 0.0, 0.0] + [np.nan] * 6)
 
 #: Reasons for which :meth:`TrackerBank.process_or_drop` drops a frame (keys of the counters).
 DROP_REASONS = ("stamp", "shape", "non_finite", "quaternion", "backwards", "unknown_camera")
-
-
-def _check_positive(key: str, value: float, allow_inf: bool = False) -> None:
-    ok = value > 0 and (np.isfinite(value) or (allow_inf and value == np.inf))
-    if not ok:
-        raise ConfigError(key, value, "a value > 0" + (" (inf disables)" if allow_inf else ""))
-
-
-@dataclass(frozen=True)
-class FusionCamera:
-    """One camera of the bank.
-
-    Attributes
-    ----------
-    transform : RigidTransform
-        Camera frame -> robot base frame (eq. 20, and eq. 18 for a secondary camera).
-    position_var : tuple of 3 float
-        Diagonal of the LKF measurement covariance [m^2] along the *camera* axes; default the
-        paper's :data:`~hrcsafe.tracking.lkf.PAPER_LKF_R`.
-    quaternion_var : tuple of 4 float
-        Diagonal of the EKF measurement covariance of the camera-frame quaternion (w, x, y, z);
-        default the paper's :data:`~hrcsafe.tracking.qekf.PAPER_EKF_R`.
-    """
-
-    transform: RigidTransform = field(default_factory=RigidTransform.identity)
-    position_var: tuple[float, float, float] = PAPER_LKF_R
-    quaternion_var: tuple[float, float, float, float] = PAPER_EKF_R
-
-    def __post_init__(self) -> None:
-        if len(self.position_var) != 3:
-            raise ConfigError("camera.position_var", self.position_var, "3 variances [m^2]")
-        if len(self.quaternion_var) != 4:
-            raise ConfigError("camera.quaternion_var", self.quaternion_var, "4 variances")
-        for k, v in enumerate(self.position_var):
-            _check_positive(f"camera.position_var[{k}]", float(v))
-        for k, v in enumerate(self.quaternion_var):
-            _check_positive(f"camera.quaternion_var[{k}]", float(v))
-
-    def base_covariances(self) -> tuple[FloatArray, FloatArray]:
-        """The measurement covariances in the base frame: ``(R_p (3, 3), R_q (4, 4))``.
-
-        .. math::
-
-            R_p^{base} = C\\, R_p\\, C^T, \\qquad R_q^{base} = L(q_C)\\, R_q\\, L(q_C)^T
-
-        with :math:`C` the camera-to-base rotation and :math:`q_C` its quaternion
-        (``q_base = q_C ⊗ q_camera``).
-        """
-        C = self.transform.rotation
-        Lc = qekf.left_matrix(matrix_to_quat(C)[None])[0]
-        Rp = C @ np.diag(np.asarray(self.position_var, dtype=float)) @ C.T
-        Rq = Lc @ np.diag(np.asarray(self.quaternion_var, dtype=float)) @ Lc.T
-        return 0.5 * (Rp + Rp.T), 0.5 * (Rq + Rq.T)
-
-
-@dataclass(frozen=True)
-class ProcessSettings:
-    """Process models of the bank: position LKFs and orientation EKFs."""
-
-    lkf: LkfSettings = field(default_factory=LkfSettings)
-    ekf: EkfSettings = field(default_factory=EkfSettings)
-
-
-@dataclass(frozen=True)
-class GateSettings:
-    """Outlier gates of the data fusion (Table 1 thresholds and a chi-square gate).
-
-    Attributes
-    ----------
-    max_linear_velocity : float
-        Largest velocity error [m/s] a position jump may imply, :math:`\\|r\\|/\\tau` (2 m/s).
-    max_linear_acceleration : float
-        Largest acceleration error [m/s^2] it may imply, :math:`\\|r\\|/\\tau^2` (10 m/s^2).
-    max_angular_velocity : float
-        Largest angular velocity error [rad/s] an orientation jump may imply (10 rad/s).
-    max_angular_acceleration : float
-        Largest angular acceleration error [rad/s^2] it may imply (30 rad/s^2).
-    min_interval_s : float
-        Lower bound :math:`\\tau_{min}` [s] of the interval :math:`\\tau` the jumps are divided by
-        (default the paper's update period 0.04 s): two cameras' frames a few ms apart must not
-        turn millimetre noise into a large "velocity".
-    noise_sigmas : float
-        The plausibility gates only count the part of a jump beyond ``noise_sigmas`` standard
-        deviations of the camera's measurement noise (largest axis; for orientations the angle
-        :math:`2\\sqrt{\\lambda_{max}(R_q)}`), so that they judge motion, not noise.
-    chi2_probability : float
-        Probability of the chi-square quantile (3 degrees of freedom) of the Mahalanobis gate;
-        1.0 disables it.
-    warmup_updates : int
-        The plausibility gates apply once a joint has had this many accepted measurements since
-        its (re-)initialisation, the initialising one included (before, its velocity estimate is
-        still near its initial 0); the chi-square gate always applies.
-    reinit_after_s : float
-        A joint whose last accepted measurement is older than this [s] is re-initialised from its
-        next measurement without gating.  Finite (a joint must never be locked out for good).
-
-    Any threshold may be ``inf`` to disable that gate.
-    """
-
-    max_linear_velocity: float = 2.0
-    max_linear_acceleration: float = 10.0
-    max_angular_velocity: float = 10.0
-    max_angular_acceleration: float = 30.0
-    min_interval_s: float = 0.04
-    noise_sigmas: float = 3.0
-    chi2_probability: float = 0.999
-    warmup_updates: int = 5
-    reinit_after_s: float = 0.3
-
-    def __post_init__(self) -> None:
-        for key in (
-            "max_linear_velocity",
-            "max_linear_acceleration",
-            "max_angular_velocity",
-            "max_angular_acceleration",
-        ):
-            _check_positive(f"gates.{key}", float(getattr(self, key)), allow_inf=True)
-        _check_positive("gates.min_interval_s", self.min_interval_s)
-        if not (np.isfinite(self.noise_sigmas) and self.noise_sigmas >= 0):
-            raise ConfigError("gates.noise_sigmas", self.noise_sigmas, "a finite value >= 0")
-        _check_positive("gates.reinit_after_s", self.reinit_after_s)
-        if not 0.0 < self.chi2_probability <= 1.0:
-            raise ConfigError("gates.chi2_probability", self.chi2_probability, "in (0, 1]")
-        if int(self.warmup_updates) != self.warmup_updates or self.warmup_updates < 0:
-            raise ConfigError("gates.warmup_updates", self.warmup_updates, "an integer >= 0")
-
-    @property
-    def chi2_threshold(self) -> float:
-        """Gate on the squared Mahalanobis distance (``inf`` when disabled)."""
-        if self.chi2_probability >= 1.0:
-            return float("inf")
-        return float(chdtri(3, 1.0 - self.chi2_probability))
-
-
-@dataclass(frozen=True)
-class FusionSettings:
-    """Timing rules of the bank.
-
-    Attributes
-    ----------
-    timeout_s : float
-        A joint (and the whole estimate) is invalid when its last accepted measurement (the last
-        frame with a valid joint) was captured longer than this [s] ago (default 0.2 s).
-    max_delay_s : float
-        Frames whose stamp is more than this [s] older than the newest applied stamp are dropped.
-    history_len : int
-        Number of applied frames kept for re-ordering late frames (bounds the replay cost).
-    """
-
-    timeout_s: float = 0.2
-    max_delay_s: float = 0.25
-    history_len: int = 32
-
-    def __post_init__(self) -> None:
-        _check_positive("fusion.timeout_s", self.timeout_s)
-        _check_positive("fusion.max_delay_s", self.max_delay_s)
-        if int(self.history_len) != self.history_len or self.history_len < 1:
-            raise ConfigError("fusion.history_len", self.history_len, "an integer >= 1")
 
 
 class FrameStatus(enum.Enum):

@@ -84,6 +84,11 @@ PAPER_QUATERNION_VARIANCE = (1.238e-5, 4.756e-5, 2.957e-5, 4.99e-5)
 #: Number of consecutive captures whose random variates are drawn together (module docstring).
 DRAW_BLOCK = 64
 
+#: The point [m] the default cameras look at (the shared workspace in front of the robot).
+DEFAULT_CAMERA_TARGET = (0.45, 0.0, 0.35)
+#: Noise standard deviation of the default secondary camera relative to the main camera's.
+SECONDARY_NOISE_FACTOR = 3.0
+
 #: Robot capsules at a time [s]: ``t -> (a (k, 3), b (k, 3), r (k,))`` [m], world frame.
 CapsulesFn = Callable[[float], tuple[FloatArray, FloatArray, FloatArray]]
 
@@ -241,9 +246,9 @@ def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) 
 
 
 def default_camera_pair(
-    target: ArrayLike = (0.45, 0.0, 0.35),
+    target: ArrayLike = DEFAULT_CAMERA_TARGET,
     seed: int = 0,
-    secondary_noise_factor: float = 3.0,
+    secondary_noise_factor: float = SECONDARY_NOISE_FACTOR,
 ) -> tuple[CameraConfig, CameraConfig]:
     """A main camera and a noisier secondary camera watching the shared workspace (Figs. 8-9).
 

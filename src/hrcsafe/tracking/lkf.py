@@ -63,6 +63,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from hrcsafe.config import Settings, choice, number, numbers
 from hrcsafe.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -98,13 +99,8 @@ def eye_stack(b: int, n: int) -> FloatArray:
     return e
 
 
-def _positive(key: str, value: float) -> None:
-    if not (np.isfinite(value) and value > 0):
-        raise ConfigError(key, value, "a finite value > 0")
-
-
 @dataclass(frozen=True)
-class LkfSettings:
+class LkfSettings(Settings):
     """Process noise and initialisation of the joint-position filters.
 
     Attributes
@@ -126,24 +122,18 @@ class LkfSettings:
         (re-)initialised from a single measurement (its velocity and acceleration are set to 0).
     """
 
-    q_step: tuple[float, float, float] = PAPER_LKF_Q
-    dt_ref: float = PAPER_DT
-    model: Literal["scaled", "white_jerk"] = "scaled"
-    jerk_psd: float = PAPER_LKF_Q[2] / PAPER_DT
-    init_velocity_std: float = 1.0
-    init_acceleration_std: float = 5.0
+    section = "tracking.process.lkf"
 
-    def __post_init__(self) -> None:
-        if len(self.q_step) != 3:
-            raise ConfigError("lkf.q_step", self.q_step, "3 variances (position, velocity, acc.)")
-        for k, v in enumerate(self.q_step):
-            _positive(f"lkf.q_step[{k}]", float(v))
-        _positive("lkf.dt_ref", self.dt_ref)
-        _positive("lkf.jerk_psd", self.jerk_psd)
-        _positive("lkf.init_velocity_std", self.init_velocity_std)
-        _positive("lkf.init_acceleration_std", self.init_acceleration_std)
-        if self.model not in ("scaled", "white_jerk"):
-            raise ConfigError("lkf.model", self.model, "'scaled' or 'white_jerk'")
+    q_step: tuple[float, float, float] = numbers(
+        PAPER_LKF_Q, n=3, lo=0.0, hi=1e3, lo_open=True, unit="m^2, m^2/s^2, m^2/s^4"
+    )
+    dt_ref: float = number(PAPER_DT, lo=0.0, hi=1.0, lo_open=True, unit="s")
+    model: Literal["scaled", "white_jerk"] = choice("scaled", options=("scaled", "white_jerk"))
+    jerk_psd: float = number(
+        PAPER_LKF_Q[2] / PAPER_DT, lo=0.0, hi=1e4, lo_open=True, unit="m^2/s^5"
+    )
+    init_velocity_std: float = number(1.0, lo=0.0, hi=100.0, lo_open=True, unit="m/s")
+    init_acceleration_std: float = number(5.0, lo=0.0, hi=1e3, lo_open=True, unit="m/s^2")
 
     @property
     def q_rate(self) -> FloatArray:

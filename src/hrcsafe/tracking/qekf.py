@@ -74,6 +74,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hrcsafe.config import Settings, number, numbers
 from hrcsafe.errors import ConfigError
 from hrcsafe.tracking.lkf import (
     PAPER_DT,
@@ -165,7 +166,7 @@ def _delta_quat(phi: FloatArray, jacobian: bool) -> tuple[FloatArray, FloatArray
 
 
 @dataclass(frozen=True)
-class EkfSettings:
+class EkfSettings(Settings):
     """Process noise and initialisation of the bone-orientation filters.
 
     Attributes
@@ -181,22 +182,14 @@ class EkfSettings:
         bone (re-)initialised from one measurement (both set to 0).
     """
 
-    q_step: tuple[float, float, float] = PAPER_EKF_Q
-    dt_ref: float = PAPER_DT
-    init_omega_std: float = 3.0
-    init_alpha_std: float = 10.0
+    section = "tracking.process.ekf"
 
-    def __post_init__(self) -> None:
-        if len(self.q_step) != 3:
-            raise ConfigError("ekf.q_step", self.q_step, "3 variances (quaternion, omega, alpha)")
-        for key, v in (
-            *((f"ekf.q_step[{k}]", float(v)) for k, v in enumerate(self.q_step)),
-            ("ekf.dt_ref", self.dt_ref),
-            ("ekf.init_omega_std", self.init_omega_std),
-            ("ekf.init_alpha_std", self.init_alpha_std),
-        ):
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(key, v, "a finite value > 0")
+    q_step: tuple[float, float, float] = numbers(
+        PAPER_EKF_Q, n=3, lo=0.0, hi=1e3, lo_open=True, unit="1, rad^2/s^2, rad^2/s^4"
+    )
+    dt_ref: float = number(PAPER_DT, lo=0.0, hi=1.0, lo_open=True, unit="s")
+    init_omega_std: float = number(3.0, lo=0.0, hi=1e3, lo_open=True, unit="rad/s")
+    init_alpha_std: float = number(10.0, lo=0.0, hi=1e4, lo_open=True, unit="rad/s^2")
 
     @property
     def q_rate(self) -> FloatArray:

@@ -1,0 +1,49 @@
+"""Settings of the safety runtime's human-state estimator (the ``[tracking]`` table of a
+scenario, less what only the simulated cameras use)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hrcsafe.config import Settings, instance, number
+from hrcsafe.errors import ConfigError
+from hrcsafe.tracking.settings import FusionSettings, GateSettings, ProcessSettings
+
+
+@dataclass(frozen=True)
+class EstimatorSettings(Settings):
+    """What turns skeleton frames into the human state the safety filter sees.
+
+    Attributes
+    ----------
+    bones_epsilon_m : float
+        Skeleton Bones threshold :math:`\\epsilon` [m].
+    stop_margin_m : float
+        Extra distance [m] beyond the controller's ``ds`` within which a hidden body part's
+        bound stops the robot (the hidden-body-part rule).
+    fusion : FusionSettings
+        Timeout (no frame for this long: the human state is invalid and the robot brakes),
+        re-ordering bounds (``[tracking.fusion]``).
+    gates : GateSettings
+        Outlier gates and re-initialisation (``[tracking.gates]``).
+    process : ProcessSettings
+        Process models of the filters (``[tracking.process.lkf]``, ``[tracking.process.ekf]``).
+    """
+
+    section = "tracking"
+
+    bones_epsilon_m: float = number(0.03, lo=0.0, hi=0.5, unit="m")
+    stop_margin_m: float = number(0.1, lo=0.0, hi=2.0, unit="m")
+    fusion: FusionSettings = instance(FusionSettings, factory=FusionSettings)
+    gates: GateSettings = instance(GateSettings, factory=GateSettings)
+    process: ProcessSettings = instance(ProcessSettings, factory=ProcessSettings)
+
+    def check(self) -> None:
+        # a joint whose measurements a gate keeps rejecting must be re-initialised before it
+        # times out and stops the robot
+        if not self.gates.reinit_after_s < self.fusion.timeout_s:
+            raise ConfigError(
+                "tracking.gates.reinit_after_s",
+                self.gates.reinit_after_s,
+                f"a time < tracking.fusion.timeout_s = {self.fusion.timeout_s} s",
+            )
