@@ -154,7 +154,7 @@ def test_checks_convert_to_one_form() -> None:
     assert c.kp == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
     assert type(c.period) is float
     for bad in (True, np.bool_(True), "5", [5.0], None):
-        with pytest.raises(ConfigError, match="controller.alpha"):
+        with pytest.raises(ConfigError, match=r"controller\.alpha"):
             ControllerSettings(alpha=bad)
 
 
