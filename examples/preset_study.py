@@ -5,7 +5,6 @@ Run:  python examples/preset_study.py   (about a minute per row on a 2-core mach
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 from hrcsafe.sim.loop import simulate
@@ -42,7 +41,7 @@ def main() -> None:
     base = load_scenario("demo")
     rows = []
     for label, preset, over in VARIANTS:
-        sc = dataclasses.replace(base, controller={**base.controller, **over})
+        sc = base.with_changes(controller={**base.controller, **over})
         s = simulate(sc, "cbf", preset).summary
         rows.append({"variant": label, **{k: s[k] for k in KEYS}})
         print(json.dumps(rows[-1]), flush=True)

@@ -17,11 +17,11 @@ PACKAGE = Path(hrcsafe.__file__).resolve().parent
 
 
 def _module_file(name: str) -> Path | None:
-    """The file of an ``hrcsafe`` module name (``None`` for a package's ``__init__``)."""
+    """The file of an ``hrcsafe`` module name (a package: its ``__init__``)."""
     rel = Path(*name.split(".")[1:])
-    f = PACKAGE / rel.with_suffix(".py")
-    if f.is_file():
-        return f
+    for f in (PACKAGE / rel.with_suffix(".py"), PACKAGE / rel / "__init__.py"):
+        if rel.parts and f.is_file():
+            return f
     return None
 
 
@@ -40,61 +40,71 @@ def _hrcsafe_imports(path: Path) -> set[Path]:
     return out
 
 
-def test_kernel_sources_are_every_kernel_module_and_what_they_import() -> None:
-    kernel_modules = {
+def _kernel_modules() -> list[Path]:
+    return sorted(
         f
         for f in PACKAGE.rglob("*.py")
-        if "hrcsafe._jit import" in f.read_text() and f.name != "_jit.py"
-    }
-    closure = set(kernel_modules) | {PACKAGE / "_jit.py"}
-    todo = list(closure)
-    while todo:
-        for dep in _hrcsafe_imports(todo.pop()):
-            if dep not in closure:
-                closure.add(dep)
-                todo.append(dep)
-    listed = {PACKAGE / rel for rel in _jit.KERNEL_SOURCES}
-
-    def names(paths: set[Path]) -> list[str]:
-        return sorted(str(p.relative_to(PACKAGE)) for p in paths)
-
-    assert closure == listed, (
-        f"missing from KERNEL_SOURCES: {names(closure - listed)}; "
-        f"listed but not kernel code: {names(listed - closure)}"
+        if "from hrcsafe._jit import" in f.read_text() and f.name != "_jit.py"
     )
+
+
+def test_kernel_sources_are_a_module_and_everything_it_imports() -> None:
+    """The stamp covers the transitive hrcsafe imports of a kernel module (checked against an
+    AST walk), and kernel code depends on kernel code only (no settings module whose edit
+    would change a compiled constant unnoticed)."""
+    modules = _kernel_modules()
+    assert len(modules) >= 6
+    for f in modules:
+        closure = {f}
+        todo = [f]
+        while todo:
+            for dep in _hrcsafe_imports(todo.pop()):
+                if dep not in closure:
+                    closure.add(dep)
+                    todo.append(dep)
+        assert set(_jit.kernel_sources(f)) == closure, f
+        packages = {m.parent / "__init__.py" for m in modules}
+        allowed = set(modules) | packages | {PACKAGE / "_jit.py"}
+        assert closure <= allowed, sorted(str(p.relative_to(PACKAGE)) for p in closure - allowed)
     # only kernel modules define compiled code
     for f in PACKAGE.rglob("*.py"):
-        text = f.read_text()
-        if f not in kernel_modules and f.name != "_jit.py":
+        if f not in modules and f.name != "_jit.py":
+            text = f.read_text()
             assert "njit" not in text and "import numba" not in text, f
 
 
-def test_source_hash_changes_with_any_kernel_source(tmp_path: Path) -> None:
+def test_the_stamp_changes_with_any_source_of_the_kernel(tmp_path: Path) -> None:
     copy = tmp_path / "hrcsafe"
     shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    before = _jit.source_hash(copy)
-    assert before == _jit.SOURCE_HASH
-    for rel in _jit.KERNEL_SOURCES:
-        f = copy / rel
+    target = copy / "control" / "_kernels.py"
+    before = _jit.source_stamp(target, copy)
+    assert before == _jit.source_stamp(PACKAGE / "control" / "_kernels.py")
+    sources = _jit.kernel_sources(target, copy)
+    assert copy / "geometry" / "_kernels.py" in sources  # a helper in another module
+    for f in sources:
         text = f.read_text()
         f.write_text(text + "\n# edited\n")
-        assert _jit.source_hash(copy) != before, rel
+        _jit._stamp.cache_clear()
+        assert _jit.source_stamp(target, copy) != before, f
         f.write_text(text)
-    assert _jit.source_hash(copy) == before
+        _jit._stamp.cache_clear()
+    # an edit outside the kernel's sources leaves its cache valid
+    cli = copy / "cli.py"
+    cli.write_text(cli.read_text() + "\n# edited\n")
+    assert _jit.source_stamp(target, copy) == before
 
 
 _PROBE = """
 import numpy as np
 from hrcsafe.control import _kernels as k
-from hrcsafe.control.barriers import BarrierBuilder
+from hrcsafe.control.barriers import ExponentialBarrier
 from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
-from hrcsafe.settings import ControllerSettings
 
 robot = RobotModel.load("ur5")
 sk = default_skeleton()
-rows = BarrierBuilder(robot, sk, ControllerSettings())
+rows = ExponentialBarrier(robot, sk, ds=0.1, k0=25.0, k1=10.0)
 kin = robot.kinematics(np.array([0.0, -1.8, 1.8, -1.57, -1.57, 0.0]), np.zeros(6))
 n = sk.n_joints
 p = np.array([0.6, 0.0, 0.4]) + 0.3 * np.random.default_rng(0).standard_normal((n, 3))

@@ -34,6 +34,7 @@ from hrcsafe.config import (
     from_table,
 )
 from hrcsafe.errors import ConfigError
+from hrcsafe.geometry.transforms import RigidTransform
 
 
 def _all_settings_classes() -> list[type[Settings]]:
@@ -60,7 +61,7 @@ REQUIRED: dict[str, dict[str, Any]] = {
         "duration_s": 1.0,
         "path": {"waypoints": [[0.4, -0.2, 0.3], [0.4, 0.2, 0.3]], "speed": 0.3},
     },
-    "CameraConfig": {"camera_id": "c"},
+    "CameraConfig": {"camera_id": "c", "pose": RigidTransform.identity()},
     "CapsuleSpec": {"joint": "elbow_joint", "a": (0, 0, 0), "b": (0, 0, 0.4), "radius": 0.05},
     "CapsuleFile": {
         "end_effector_frame": "tool0",

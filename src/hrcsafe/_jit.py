@@ -7,16 +7,18 @@ loaded from numba's on-disk cache afterwards.  Helpers that kernels call are dec
 
 **No stale kernel can run.**  numba keys its cache on the source file of the kernel alone (its
 modification time and size): a kernel whose helper in *another* module was edited would load
-the old machine code.  Here every kernel's cache entry is stamped with :data:`SOURCE_HASH`,
-a SHA-256 over numba's version and the bytes of every module in :data:`KERNEL_SOURCES` (all
-kernel modules and every hrcsafe module they import; ``tests/test_jit.py`` checks that the list
-is complete).  An edit anywhere in those files changes the stamp, and numba then discards the
-cached code and compiles afresh.  The cache stays where numba puts it (``$NUMBA_CACHE_DIR``,
-the package's ``__pycache__``, or the user-wide cache when that is not writable).
+the old machine code.  Here every kernel's cache entry is stamped with :func:`source_stamp` of
+its module: a SHA-256 over numba's version and the bytes of the module and of every hrcsafe
+module it imports, transitively.  An edit anywhere in that code changes the stamp, and numba
+then discards the cached code and compiles afresh.  The cache stays where numba puts it
+(``$NUMBA_CACHE_DIR``, the package's ``__pycache__``, or the user-wide cache when that is not
+writable).
 """
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
 from collections.abc import Callable
 from pathlib import Path
@@ -29,30 +31,63 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 _PACKAGE = Path(__file__).resolve().parent
 
-#: Files (relative to the package) whose code can end up in a compiled kernel: the kernel
-#: modules and every hrcsafe module they import.
-KERNEL_SOURCES = (
-    "_jit.py",
-    "geometry/_kernels.py",
-    "robot/_kernels.py",
-    "human/_kernels.py",
-    "tracking/_kernels.py",
-    "control/_kernels.py",
-    "sim/_kernels.py",
-)
+
+def _module_file(name: str, package: Path) -> Path | None:
+    """The source file of module ``hrcsafe.<...>`` in ``package`` (``None``: no such file)."""
+    parts = name.split(".")[1:]
+    if not parts:
+        return None
+    for cand in (
+        package.joinpath(*parts).with_suffix(".py"),
+        package.joinpath(*parts, "__init__.py"),
+    ):
+        if cand.is_file():
+            return cand
+    return None
 
 
-def source_hash(package: Path = _PACKAGE) -> str:
-    """SHA-256 (hex) over numba's version and every file of :data:`KERNEL_SOURCES`."""
+def _imports(py_file: Path, package: Path) -> set[Path]:
+    """The files of the hrcsafe modules ``py_file`` imports (``from a import b``: ``a`` and,
+    when it is a module, ``a.b``)."""
+    out: set[Path] = set()
+    for node in ast.walk(ast.parse(py_file.read_text(encoding="utf-8"))):
+        names: list[str] = []
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("hrcsafe"):
+            names = [node.module, *(f"{node.module}.{a.name}" for a in node.names)]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names if a.name.startswith("hrcsafe")]
+        for n in names:
+            f = _module_file(n, package)
+            if f is not None:
+                out.add(f.resolve())
+    return out
+
+
+def kernel_sources(py_file: Path, package: Path = _PACKAGE) -> list[Path]:
+    """``py_file`` and every hrcsafe module it imports, transitively (sorted)."""
+    seen: set[Path] = set()
+    todo = [Path(py_file).resolve()]
+    while todo:
+        f = todo.pop()
+        if f not in seen:
+            seen.add(f)
+            todo.extend(_imports(f, package))
+    return sorted(seen)
+
+
+@functools.cache
+def _stamp(py_file: str, package: str) -> str:
+    pkg = Path(package)
     h = hashlib.sha256(numba.__version__.encode())
-    for rel in KERNEL_SOURCES:
-        h.update(b"\0" + rel.encode() + b"\0")
-        h.update((package / rel).read_bytes())
+    for f in kernel_sources(Path(py_file), pkg):
+        h.update(b"\0" + str(f.relative_to(pkg)).encode() + b"\0")
+        h.update(f.read_bytes())
     return h.hexdigest()
 
 
-#: The stamp of every cached kernel (see the module docstring).
-SOURCE_HASH = source_hash()
+def source_stamp(py_file: str | Path, package: Path = _PACKAGE) -> str:
+    """SHA-256 (hex) over numba's version and the sources of :func:`kernel_sources`."""
+    return _stamp(str(Path(py_file).resolve()), str(package))
 
 
 def _numba_class(name: str) -> Any:
@@ -65,11 +100,13 @@ def _numba_class(name: str) -> Any:
 
 
 class _HashStamp:
-    """Locator mixin: the cache's freshness stamp is :data:`SOURCE_HASH`, not the file's
-    modification time."""
+    """Locator mixin: the cache's freshness stamp is :func:`source_stamp` of the kernel's
+    module, not the file's modification time."""
+
+    _py_file: str
 
     def get_source_stamp(self) -> str:
-        return SOURCE_HASH
+        return source_stamp(self._py_file)
 
 
 class _UserProvidedLocator(_HashStamp, _numba_class("UserProvidedCacheLocator")):  # type: ignore[misc]
@@ -93,7 +130,7 @@ class _CacheImpl(_numba_class("CompileResultCacheImpl")):  # type: ignore[misc]
 
 
 class _KernelCache(caching.FunctionCache):
-    """numba's function cache with the :data:`SOURCE_HASH` stamp."""
+    """numba's function cache with the :func:`source_stamp` of the kernel's module."""
 
     _impl_class = _CacheImpl
 
@@ -102,7 +139,7 @@ def kernel(signature: Any) -> Callable[[F], F]:
     """Compile a function now for ``signature`` (a numba signature), cached on disk.
 
     The dispatcher accepts only that signature (arrays of any layout where the signature says
-    ``"A"``); its cache entry is stamped with :data:`SOURCE_HASH`.
+    ``"A"``); its cache entry is stamped with :func:`source_stamp` of its module.
     """
 
     def wrap(func: F) -> F:

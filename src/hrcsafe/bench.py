@@ -4,7 +4,7 @@
 scenario (``docs/performance.md`` explains every number and how it is taken):
 
 ``safety_cycle_us``
-    One :meth:`~hrcsafe.control.optimizer.SafetyController.step` (kinematics, every link-human
+    One :meth:`~hrcsafe.runtime.filter.SafetyFilter.step` (kinematics, every link-human
     capsule distance, barrier rows, QP assembly and solve, fallback logic) on the inputs the
     controller saw in the demo run (``default`` preset: 500 Hz, ``hocbf``, closest points; one
     person, the UR5's 6 capsules).  Median, p99, worst, mean [us] over at least 20,000 cycles.
@@ -65,13 +65,16 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.control.optimizer import SafetyController
-from hrcsafe.control.qp import QPProblem, assemble_cycle
+from hrcsafe.control.limits import AccelerationLimit, VelocityLimit
+from hrcsafe.control.nominal import CartesianAcceleration, PathTracker
+from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost
 from hrcsafe.control.solver import DaqpSolver
 from hrcsafe.control.trajectory import CartesianPath
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
+from hrcsafe.runtime.controllers import build_controller
+from hrcsafe.runtime.filter import SafetyFilter
 from hrcsafe.settings import ControllerSettings, controller_settings
 from hrcsafe.tracking.frames import SkeletonFrame
 
@@ -260,23 +263,23 @@ def _split_capsules_robot(name: str = "ur5") -> RobotModel:
 
 
 def _time_cycles(
-    make: Callable[[], SafetyController],
+    make: Callable[[], tuple[SafetyFilter, PathTracker]],
     inputs: list[tuple[float, FloatArray, FloatArray, HumanState]],
     n: int,
     warmup: int,
 ) -> tuple[FloatArray, dict[str, int]]:
-    """Time ``step`` on the inputs in order, a fresh controller per pass, until ``n`` timed
-    cycles after ``warmup`` untimed ones."""
+    """Time ``step`` on the inputs in order, a fresh filter and path tracker per pass, until
+    ``n`` timed cycles after ``warmup`` untimed ones."""
     clock = time.perf_counter_ns
     samples = np.empty(n + warmup, dtype=np.int64)
     k = 0
     with _frozen_heap() as collections:
         while k < n + warmup:
-            ctrl = make()
-            step = ctrl.step
+            filt, tracker = make()
+            step = filt.step
             for t, q, qd, h in inputs:
                 t0 = clock()
-                step(t, q, qd, h)
+                step(t, q, qd, h, tracker)
                 samples[k] = clock() - t0
                 k += 1
                 if k == n + warmup:
@@ -288,14 +291,22 @@ def _cycle_records(
     demo: _Demo,
 ) -> list[tuple[FloatArray, FloatArray, FloatArray, QPProblem]]:
     """``(J, xdd_des, drift, problem)`` of every cycle of one pass (for the QP measurements)."""
-    ctrl = SafetyController(demo.robot, demo.skeleton, demo.path, demo.settings)
+    filt, tracker = _make_filter(demo)
     out = []
     for t, q, qd, h in demo.inputs:
-        o = ctrl.step(t, q, qd, h)
-        kin = ctrl.kinematics
-        assert kin is not None and o.problem is not None
-        out.append((kin.ee_jacobian, o.xdd_des, kin.ee_drift, o.problem))
+        o = filt.step(t, q, qd, h, tracker)
+        kin = o.kinematics
+        if o.problem is None or not isinstance(o.nominal, CartesianAcceleration):
+            raise RuntimeError(f"the demo's cycle at t={t} s solved no Cartesian QP")
+        out.append((kin.ee_jacobian, o.nominal.xdd, kin.ee_drift, o.problem))
     return out
+
+
+def _make_filter(demo: _Demo, robot: RobotModel | None = None) -> tuple[SafetyFilter, PathTracker]:
+    """The demo's barrier filter (``cbf``) and a fresh path tracker."""
+    r = robot or demo.robot
+    filt, _ = build_controller("cbf", r, demo.skeleton, demo.settings, path_speed=demo.path.speed)
+    return filt, PathTracker(demo.path, demo.settings)
 
 
 def _time_daqp(problems: list[QPProblem], n: int, warmup: int) -> FloatArray:
@@ -326,9 +337,12 @@ def _time_qp_path(
     n: int,
     warmup: int,
 ) -> FloatArray:
-    """Our QP stage: :func:`assemble_cycle` and :meth:`DaqpSolver.solve` (checks included)."""
+    """Our QP stage: the cost, the limits' bounds, :func:`assemble` and
+    :meth:`DaqpSolver.solve` (checks included)."""
     s = demo.settings
     solver = DaqpSolver()
+    limits = (AccelerationLimit(s.alpha), VelocityLimit(s.beta))
+    dt = s.qp_dt
     qds = [qd for _, _, qd, _ in demo.inputs]
     clock = time.perf_counter_ns
     samples = np.empty(n + warmup, dtype=np.int64)
@@ -337,10 +351,9 @@ def _time_qp_path(
             i = k % len(records)
             J, xdd, drift, p = records[i]
             t0 = clock()
-            prob = assemble_cycle(
-                J, xdd, drift, qds[i], s.alpha, s.beta, s.qp_dt, s.damping, p.A, p.upper
-            )
-            solver.solve(prob)
+            H, f = cartesian_cost(J, xdd, drift, s.damping)
+            bounds = [lim.bounds(qds[i], dt) for lim in limits]
+            solver.solve(assemble(H, f, bounds, [(p.A, p.upper, p.row_names)]))
             samples[k] = clock() - t0
     return samples[warmup:] / 1e3
 
@@ -422,8 +435,8 @@ def _camera_frames(n_cameras: int, duration_s: float) -> tuple[Any, list[Skeleto
     frames they deliver over ``duration_s``, in arrival order."""
     from hrcsafe.sim.humans import build_human
     from hrcsafe.sim.loop import build_path
+    from hrcsafe.sim.perception import CameraPerception
     from hrcsafe.sim.scenario import load_scenario
-    from hrcsafe.sim.tracking_chain import CameraPerception
 
     cams: list[dict[str, Any]] = [{"id": "main"}, {"id": "secondary"}, *_EXTRA_CAMERAS]
     tracking = {"mode": "cameras", "cameras": cams[:n_cameras]}
@@ -434,7 +447,7 @@ def _camera_frames(n_cameras: int, duration_s: float) -> tuple[Any, list[Skeleto
     cset = controller_settings("paper", sc.controller)
     motion = build_human(sc.human, skeleton, sc.robot.base.inverse())
     chain = CameraPerception(motion, skeleton, robot, sc, cset.ds)
-    chain.observe(0.0, q0)  # places the robot (the cameras' occlusion test) at its start pose
+    chain.update(0.0, q0)  # places the robot (the cameras' occlusion test) at its start pose
     frames: list[SkeletonFrame] = []
     for k in range(1, round((duration_s + chain.setup.spec.warmup_s) / 0.01) + 1):
         arrived: list[SkeletonFrame] = []
@@ -442,7 +455,7 @@ def _camera_frames(n_cameras: int, duration_s: float) -> tuple[Any, list[Skeleto
             arrived.extend(cam.poll(0.01 * k))
         arrived.sort(key=lambda f: f.arrival)
         frames.extend(arrived)
-    return chain.bank, frames
+    return chain.estimator.bank, frames
 
 
 def _frame_stream(frames: list[SkeletonFrame], n: int) -> Iterator[SkeletonFrame]:
@@ -534,7 +547,7 @@ def _startup() -> dict[str, float]:
     come from numba's on-disk cache; the first import after an install compiles them)."""
     code = (
         "import time; t = time.perf_counter(); import numpy, pinocchio, numba;"
-        "t1 = time.perf_counter(); import hrcsafe.control.optimizer, hrcsafe.tracking.bank;"
+        "t1 = time.perf_counter(); import hrcsafe.runtime;"
         "t2 = time.perf_counter(); print(t1 - t, t2 - t1)"
     )
     env = dict(os.environ)
@@ -587,8 +600,8 @@ def run_bench(quick: bool = False, progress: ProgressFn | None = None) -> dict[s
         stage("demo run (recording the controller's inputs)")
         demo = _demo_inputs(sz.demo_s)
 
-        def make() -> SafetyController:
-            return SafetyController(demo.robot, demo.skeleton, demo.path, demo.settings)
+        def make() -> tuple[SafetyFilter, PathTracker]:
+            return _make_filter(demo)
 
         stage("safety cycle")
         cycle, collections = _time_cycles(make, demo.inputs, sz.cycles, sz.warmup)
@@ -633,8 +646,8 @@ def run_bench(quick: bool = False, progress: ProgressFn | None = None) -> dict[s
             people[str(n)] = stats(_time_cycles(make, stacked, sz.scaling_cycles, sz.warmup)[0])
         split = _split_capsules_robot(demo.robot.name)
 
-        def make12() -> SafetyController:
-            return SafetyController(split, demo.skeleton, demo.path, demo.settings)
+        def make12() -> tuple[SafetyFilter, PathTracker]:
+            return _make_filter(demo, split)
 
         capsules = {
             str(demo.robot.capsules.n): res["safety_cycle_us"],

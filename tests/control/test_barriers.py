@@ -1,17 +1,26 @@
-"""Barrier terms (eqs. 9-16) against finite differences along random trajectories."""
+"""Barrier rows (eqs. 7-17, 22): the reference forms against finite differences along random
+trajectories, and the compiled rows against the reference forms."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
-
-from hrcsafe.control.barriers import (
-    BarrierBuilder,
+from barrier_reference import (
     barrier_geometry,
     hocbf_cartesian_terms,
     paper_barrier,
     paper_cartesian_terms,
+    reference_rows,
 )
+
+from hrcsafe.control.barriers import (
+    ExponentialBarrier,
+    PaperBarrier,
+    barrier_from_settings,
+)
+from hrcsafe.errors import GeometryError
 from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
@@ -127,7 +136,7 @@ def test_joint_space_rows_match_finite_differences(ur5: RobotModel, barrier: str
     """Eq. 14 in q̈: the row predicts dB/dt (paper) or h'' + k1 h' + k0 h (hocbf) exactly."""
     rng = np.random.default_rng(11)
     s = controller_settings("default", {"barrier": barrier, "control_point": "midpoint"})
-    builder = BarrierBuilder(ur5, default_skeleton(), s)
+    builder = barrier_from_settings(ur5, default_skeleton(), s)
     q = np.array([0.2, -1.4, 1.6, -1.7, -1.5, 0.3])
     qd, qdd = rng.uniform(-0.8, 0.8, 6), rng.uniform(-2, 2, 6)
     kin = ur5.kinematics(q, qd)
@@ -184,7 +193,7 @@ def test_closest_control_point_rate_matches_true_distance_rate(ur5: RobotModel) 
     rng = np.random.default_rng(12)
     s = controller_settings("default", {"control_point": "closest"})
     sk = default_skeleton()
-    builder = BarrierBuilder(ur5, sk, s)
+    builder = barrier_from_settings(ur5, sk, s)
     q = np.array([0.2, -1.4, 1.6, -1.7, -1.5, 0.3])
     qd = rng.uniform(-0.8, 0.8, 6)
     kin = ur5.kinematics(q, qd)
@@ -219,5 +228,88 @@ def test_no_valid_human_capsule_gives_no_rows(ur5: RobotModel) -> None:
         hs.alpha,
         np.zeros(sk.n_joints, bool),
     )
-    rows = BarrierBuilder(ur5, sk, s).rows(ur5.kinematics(np.zeros(6), np.zeros(6)), hs)
+    rows = barrier_from_settings(ur5, sk, s).rows(ur5.kinematics(np.zeros(6), np.zeros(6)), hs)
     assert rows.n == 0
+
+
+TOL = 1e-9
+
+
+def _close(a: np.ndarray, b: np.ndarray, tol: float = TOL) -> None:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
+    fin = np.isfinite(a)
+    np.testing.assert_allclose(a[fin], b[fin], rtol=tol, atol=tol)
+
+
+def _random_person(rng: np.random.Generator, near: np.ndarray, invalid: int = 0) -> HumanState:
+    J = default_skeleton().n_joints
+    pos = near + rng.normal(0, 0.25, (J, 3))
+    valid = np.ones(J, bool)
+    valid[rng.choice(J, invalid, replace=False)] = False
+    pos[~valid] = np.nan  # invalid joints may hold anything
+    q = rng.normal(size=(J, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return HumanState(
+        0.0,
+        True,
+        pos,
+        rng.normal(0, 0.5, (J, 3)),
+        rng.normal(0, 1.0, (J, 3)),
+        q,
+        rng.normal(0, 1.0, (J, 3)),
+        rng.normal(0, 2.0, (J, 3)),
+        valid,
+    )
+
+
+@pytest.mark.parametrize("barrier", ["hocbf", "paper"])
+@pytest.mark.parametrize("point", ["closest", "midpoint"])
+def test_compiled_rows_match_the_reference_form(ur5: RobotModel, barrier: str, point: str) -> None:
+    rng = np.random.default_rng(3)
+    s = controller_settings("default", {"barrier": barrier, "control_point": point})
+    b = barrier_from_settings(ur5, default_skeleton(), s)
+    assert isinstance(b, PaperBarrier if barrier == "paper" else ExponentialBarrier)
+    for k in range(30):
+        q, qd = rng.uniform(-2, 2, 6), rng.uniform(-1, 1, 6)
+        kin = ur5.kinematics(q, qd)
+        human = _random_person(rng, kin.capsule_b[3] + rng.normal(0, 0.3, 3), invalid=k % 4)
+        got, want = b.rows(kin, human), reference_rows(b, kin, human)
+        for name in got._fields:
+            g, w = getattr(got, name), getattr(want, name)
+            if name == "names":
+                assert g == w
+            else:
+                _close(g, w)
+        _close(got.distance, want.distance)
+
+
+def test_several_people_take_the_closest_capsule_of_anybody(ur5: RobotModel) -> None:
+    rng = np.random.default_rng(4)
+    sk = default_skeleton()
+    b = barrier_from_settings(ur5, sk, controller_settings("default"))
+    kin = ur5.kinematics(rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6))
+    far = _random_person(rng, np.array([3.0, 0.0, 0.0]))
+    near = _random_person(rng, kin.capsule_b[2] + [0.3, 0.0, 0.0])
+    cat = np.concatenate
+    both = HumanState(
+        0.0,
+        True,
+        cat([far.positions, near.positions]),
+        cat([far.velocities, near.velocities]),
+        cat([far.accelerations, near.accelerations]),
+        cat([far.quaternions, near.quaternions]),
+        cat([far.omega, near.omega]),
+        cat([far.alpha, near.alpha]),
+        cat([far.joint_valid, near.joint_valid]),
+    )
+    rows, alone = b.rows(kin, both), b.rows(kin, near)
+    assert (rows.human_capsule >= sk.n_capsules).all()  # every link's closest is person 2's
+    np.testing.assert_array_equal(rows.human_capsule - sk.n_capsules, alone.human_capsule)
+    np.testing.assert_allclose(rows.upper, alone.upper, rtol=1e-12, atol=1e-12)
+    odd = HumanState.invalid(0.0, sk.n_joints + 3)
+    odd = dataclasses.replace(odd, valid=True, joint_valid=np.ones(sk.n_joints + 3, bool))
+    with pytest.raises(GeometryError, match="multiple of"):
+        b.rows(kin, odd)

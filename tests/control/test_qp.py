@@ -5,9 +5,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcsafe.control.qp import QPProblem, assemble, joint_bounds
+from hrcsafe.control.limits import AccelerationLimit, VelocityLimit
+from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost, joint_cost
 from hrcsafe.control.solver import make_solver
 from hrcsafe.errors import SolverError
+
+
+def joint_bounds(qd: np.ndarray, alpha: float, beta: float, dt: float):
+    """The intersection of the acceleration and velocity limits of eq. 17."""
+    p = assemble(
+        np.eye(len(qd)),
+        np.zeros(len(qd)),
+        [AccelerationLimit(alpha).bounds(qd, dt), VelocityLimit(beta).bounds(qd, dt)],
+    )
+    return p.lb, p.ub
 
 
 def _random_problem(rng: np.random.Generator, n: int = 6, m: int = 5) -> QPProblem:
@@ -17,7 +28,9 @@ def _random_problem(rng: np.random.Generator, n: int = 6, m: int = 5) -> QPProbl
     A = rng.normal(size=(m, n))
     x_feas = rng.uniform(0.5 * lb, 0.5 * ub)
     upper = A @ x_feas + rng.uniform(0, 1, m)  # x_feas is strictly feasible
-    return assemble(J, rng.normal(0, 20, 6), lb, ub, A, upper, 1e-4)
+    H, f = cartesian_cost(J, rng.normal(0, 20, 6), np.zeros(6), 1e-4)
+    names = tuple(f"row{k}" for k in range(m))
+    return assemble(H, f, [(lb, ub)], [(A, upper, names)])
 
 
 @pytest.mark.parametrize("seed", range(30))
@@ -52,7 +65,10 @@ def test_unconstrained_solution_is_least_squares() -> None:
     rng = np.random.default_rng(0)
     J = rng.normal(size=(6, 6))
     task = rng.normal(size=6)
-    p = assemble(J, task, np.full(6, -1e6), np.full(6, 1e6), np.zeros((0, 6)), np.zeros(0), 0.0)
+    H, f = cartesian_cost(J, task, np.zeros(6), 0.0)
+    np.testing.assert_allclose(H, J.T @ J, rtol=1e-12)  # eq. 17's cost, written out
+    np.testing.assert_allclose(f, -J.T @ task, rtol=1e-12)
+    p = assemble(H, f, [(np.full(6, -1e6), np.full(6, 1e6))])
     sol = make_solver("daqp").solve(p)
     np.testing.assert_allclose(J @ sol.x, task, atol=1e-8)
     assert sol.active_rows.size == 0 and not sol.active_bounds.any()
@@ -79,6 +95,27 @@ def test_joint_bounds_match_eq17() -> None:
     lb, ub = joint_bounds(qd, alpha=10.0, beta=3.0, dt=0.01)
     np.testing.assert_allclose(lb, [-10.0, -10.0, -5.0])
     np.testing.assert_allclose(ub, [10.0, 5.0, 10.0])
+
+
+def test_joint_cost_tracks_a_joint_acceleration() -> None:
+    H, f = joint_cost(np.array([1.0, -2.0, 0.5]), 0.0)
+    sol = make_solver("daqp").solve(assemble(H, f, [(np.full(3, -1.5), np.full(3, 1.5))]))
+    np.testing.assert_allclose(sol.x, [1.0, -1.5, 0.5], atol=1e-9)
+
+
+def test_rows_of_several_barriers_are_stacked() -> None:
+    rng = np.random.default_rng(5)
+    A1, A2 = rng.normal(size=(2, 6)), rng.normal(size=(3, 6))
+    p = assemble(
+        np.eye(6),
+        np.zeros(6),
+        [(np.full(6, -1.0), np.full(6, 2.0)), (np.full(6, -3.0), np.full(6, 1.0))],
+        [(A1, np.ones(2), ("a", "b")), (A2, np.zeros(3), ("c", "d", "e"))],
+    )
+    np.testing.assert_array_equal(p.A, np.vstack([A1, A2]))
+    assert p.row_names == ("a", "b", "c", "d", "e") and p.m == 5
+    np.testing.assert_array_equal(p.lb, -1.0)
+    np.testing.assert_array_equal(p.ub, 1.0)
 
 
 def test_qpsolvers_backend_agrees_with_daqp() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcsafe.control.nominal import NominalTracker
+from hrcsafe.control.nominal import PathTracker
 from hrcsafe.control.pd import orientation_error, pd_acceleration
 from hrcsafe.control.trajectory import CartesianPath
 from hrcsafe.errors import ConfigError
@@ -107,17 +107,16 @@ def test_pd_law_eq21() -> None:
 def test_governor_holds_the_reference_when_the_robot_lags() -> None:
     path = CartesianPath(WPS, np.eye(3), 0.5)
     s = controller_settings("default")
-    tr = NominalTracker(path, s)
+    tr = PathTracker(path, s)
 
     class K:  # a robot that stays where it is
         ee_position = np.asarray(WPS[0], dtype=float)
         ee_rotation = np.eye(3)
-
-        def ee_velocity(self) -> np.ndarray:
-            return np.zeros(6)
+        ee_jacobian = np.zeros((6, 6))
+        qd = np.zeros(6)
 
     for k in range(2000):
-        tr.update(0.002 * k, K())  # type: ignore[arg-type]
+        tr.command(0.002 * k, K())  # type: ignore[arg-type]
     # the reference moved at most governor_error away from the stuck robot, then waited
     assert np.linalg.norm(tr.reference.position - K.ee_position) <= s.governor_error + 1e-9
     assert tr.tau < 0.5 * path.duration

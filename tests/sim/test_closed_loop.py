@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcsafe.control.barriers import BarrierBuilder, BarrierRows
+from hrcsafe.control.barriers import BarrierRows, CapsuleBarrier
 from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.metrics import SUMMARY_KEYS
 from hrcsafe.sim.scenario import load_scenario
@@ -41,7 +41,7 @@ def test_barrier_controller_keeps_the_margin_and_finishes(runs) -> None:
 
 def test_removing_the_barrier_rows_brings_the_contact_back(demo, monkeypatch) -> None:
     """The same controller with its barrier rows emptied collides: the rows do the work."""
-    original = BarrierBuilder.rows
+    original = CapsuleBarrier.rows
 
     def no_rows(self, kin, human) -> BarrierRows:
         r = original(self, kin, human)
@@ -49,7 +49,6 @@ def test_removing_the_barrier_rows_brings_the_contact_back(demo, monkeypatch) ->
             A=np.zeros((0, r.A.shape[1])),
             upper=np.zeros(0),
             links=r.links[:0],
-            distance=r.distance[:0],
             h=r.h[:0],
             hd=r.hd[:0],
             barrier=r.barrier[:0],
@@ -57,9 +56,10 @@ def test_removing_the_barrier_rows_brings_the_contact_back(demo, monkeypatch) ->
             control_point=r.control_point[:0],
             human_point=r.human_point[:0],
             violated=r.violated[:0],
+            names=(),
         )
 
-    monkeypatch.setattr(BarrierBuilder, "rows", no_rows)
+    monkeypatch.setattr(CapsuleBarrier, "rows", no_rows)
     s = simulate(demo, "cbf", "default").summary
     assert s["contact_steps"] > 0
 

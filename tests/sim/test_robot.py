@@ -1,4 +1,4 @@
-"""The simulated robot: the batched integration is the step-by-step one, bit for bit."""
+"""The simulated robot: its compiled integration against the NumPy form of one step."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def _robot() -> SimulatedRobot:
 
 def test_advance_equals_integrate_through_limits() -> None:
     """Random commands drive joints into their speed and position limits; the compiled
-    ``advance`` must give exactly the states of the NumPy step, and ``integrate`` the same."""
+    ``advance`` must give exactly the states of the NumPy step, in one call or step by step."""
     rng = np.random.default_rng(3)
     a, b = _robot(), _robot()
     q, qd = a.q.copy(), a.qd.copy()
@@ -41,12 +41,12 @@ def test_advance_equals_integrate_through_limits() -> None:
         n = int(rng.integers(0, 12))
         for r in (a, b):
             r.command(qdd)
-            r.bridge_tick()
         q_out, qd_out = np.empty((n, 6)), np.empty((n, 6))
         a.advance(n, dt, q_out, qd_out)
+        one = np.empty((1, 6))
         for k in range(n):
             q, qd = _numpy_step(q, qd, qdd, dt)
-            b.integrate(dt)
+            b.advance(1, dt, one, one.copy())
             np.testing.assert_array_equal(q_out[k], q)
             np.testing.assert_array_equal(qd_out[k], qd)
             np.testing.assert_array_equal(b.q, q)
@@ -60,3 +60,29 @@ def test_advance_equals_integrate_through_limits() -> None:
 def test_advance_rejects_outputs_too_short() -> None:
     with pytest.raises(HrcsafeError, match="do not fit"):
         _robot().advance(5, 1e-3, np.empty((4, 6)), np.empty((5, 6)))
+
+
+def test_stop_brakes_every_joint_to_rest_and_a_command_releases_it() -> None:
+    r = _robot()
+    r.command(np.array([5.0, -5.0, 2.0, 1.0, -1.0, 0.5]))
+    r.advance(200, 1e-3, np.empty((200, 6)), np.empty((200, 6)))
+    moving = np.abs(r.qd).max()
+    assert moving > 0.1
+    r.stop()
+    qd = np.empty((1000, 6))
+    r.advance(1000, 1e-3, np.empty((1000, 6)), qd)
+    speeds = np.abs(qd).max(axis=1)
+    assert np.all(np.diff(speeds) <= 1e-12)  # never speeds up
+    assert speeds[-1] == 0.0
+    # stopping took at least speed / deceleration
+    assert np.argmax(speeds == 0.0) * 1e-3 >= moving / r.stop_deceleration - 2e-3
+    r.command(np.ones(6))
+    r.advance(10, 1e-3, np.empty((10, 6)), np.empty((10, 6)))
+    assert np.abs(r.qd).max() > 0.0
+
+
+def test_bad_commands_are_refused() -> None:
+    r = _robot()
+    for bad in (np.full(6, np.nan), np.zeros(5), np.full(6, np.inf)):
+        with pytest.raises(HrcsafeError, match="finite accelerations"):
+            r.command(bad)

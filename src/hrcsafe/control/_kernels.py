@@ -1,21 +1,18 @@
-"""Compiled (numba) kernels of the safety cycle: barrier rows, QP terms, PD law.
+"""Compiled (numba) kernels of the safety cycle: barrier rows, QP cost, solution checks, PD law.
 
-Profiling the NumPy cycle showed more than 95 % of its time in interpreter and NumPy call
-overhead on arrays of 3 to 72 elements.  These kernels do the same arithmetic in loops, one call
-per stage of the cycle, writing into arrays the caller allocates (the results stay fresh,
-immutable-by-convention objects; nothing inside a kernel allocates).  The formulas, and their
-order of operations, are those of the NumPy functions they replace and whose docstrings state
-them (:mod:`hrcsafe.control.barriers`, :mod:`hrcsafe.control.qp`,
-:mod:`hrcsafe.control.solver`, :mod:`hrcsafe.control.pd`); results agree to rounding.
-
-Every kernel has an explicit signature (float64 inputs of any layout, read-only or not): it is
-compiled when this module is first imported and loaded from the on-disk cache afterwards, so no
-compilation ever happens inside a control cycle.
+These are the implementations of the cycle's formulas (their NumPy reference forms live in the
+tests): one entry point per stage, writing into arrays the caller allocates, built from one
+helper per equation (``inline="always"``).  Settings come in as typed values
+(:class:`BarrierParams`), never as index-coded arrays.  Every entry
+point has an explicit signature (float64 inputs of any layout, read-only or not): it is compiled
+when this module is imported and loaded from the on-disk cache afterwards
+(:mod:`hrcsafe._jit`), so no compilation ever happens inside a control cycle.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from numba import boolean, float64, int64, types, void
 
@@ -33,13 +30,28 @@ _I1 = int64[:]
 _B1 = boolean[:]
 _I32 = types.Array(types.int32, 1, "C")
 
-#: ``BarrierBuilder`` kernel codes: control point, barrier, and the kernel's outcomes.
-CLOSEST, MIDPOINT = 0, 1
-HOCBF, PAPER = 0, 1
+#: Outcomes of the barrier kernels.
 ROWS_OK, ROWS_NO_HUMAN, ROWS_NON_FINITE = 0, 1, 2
-#: Layout of the ``params`` array of :func:`barrier_rows_kernel`.
-P_DS, P_A_E, P_B_E, P_GAMMA, P_K0, P_K1 = range(6)
-N_PARAMS = 6
+#: Distance [m] below which the control point and the human point count as coincident (the
+#: normal of eq. 9 is then taken along the current offset, floored at this length).
+MIN_POINT_DISTANCE = 1e-9
+
+
+class BarrierParams(NamedTuple):
+    """Settings of the barrier kernel: :math:`D_s` [m], and the formulation's own (the paper's
+    barrier, eqs. 10-13: :math:`\\gamma` [1/s], :math:`a_E` [-], :math:`b_E` [s^2/m^2]; the
+    exponential barrier :math:`\\ddot h + k_1\\dot h + k_0 h \\ge 0`: :math:`k_0` [1/s^2],
+    :math:`k_1` [1/s])."""
+
+    ds: float
+    gamma: float
+    a_e: float
+    b_e: float
+    k0: float
+    k1: float
+
+
+_PARAMS = types.NamedUniTuple(float64, 6, BarrierParams)
 
 
 @kernel(boolean(_R2, _R2, _R2, _R2, _R2, _RB1))
@@ -60,212 +72,253 @@ def human_is_finite(positions, velocities, accelerations, omega, alpha, joint_va
     return True
 
 
-@kernel(
-    int64(
-        # robot: capsules, barrier links, radii, link motion, link Jacobians, joint velocity
-        _R2, _R2, _RI1, _R1, _R2, _R2, _R2, _R2, _R3, _R1,
-        # human: joint motion, validity, capsule joints and radii
-        _R2, _R2, _R2, _R2, _R2, _RB1, _RI1, _RI1, _R1,
-        # settings
-        int64, int64, _R1,
-        # outputs
-        _F2, _F1, _F1, _F1, _F1, _F1, _I1, _F2, _F2, _B1,
-    )
-)  # fmt: skip
-def barrier_rows_kernel(
-    capsule_a,
-    capsule_b,
-    links,
-    robot_radius,
-    link_origin,
-    link_omega,
-    link_drift_origin,
-    link_drift_alpha,
-    link_jacobian,
-    qd,
-    positions,
-    velocities,
-    accelerations,
-    omega,
-    alpha,
-    joint_valid,
-    proximal,
-    distal,
-    human_radius,
-    control_point_kind,
-    barrier_kind,
-    params,
-    A,
-    upper,
-    distance,
-    h_out,
-    hd_out,
-    barrier,
-    human_capsule,
-    control_point,
-    human_point,
-    violated,
-):
-    """The barrier rows of :meth:`hrcsafe.control.barriers.BarrierBuilder.rows`, link by link.
+# ------------------------------------------------------------------- barrier rows (eqs. 7-17)
 
-    For each barrier link: the closest valid human capsule (eq. 8; the first on ties, as
-    :func:`numpy.argmin`) and the control and human points, the human point's motion (eq. 22),
-    the control point's Jacobian :math:`J_p = J_{lin} - [p]_\\times J_{ang}` and drift
-    :math:`a_o + \\alpha\\times r + \\omega\\times(\\omega\\times r)`, the geometry of eq. 9
-    (:func:`~hrcsafe.control.barriers.barrier_geometry`) and the row of the ``hocbf`` or
-    ``paper`` barrier.  Returns :data:`ROWS_OK`, :data:`ROWS_NO_HUMAN` (no valid human capsule:
-    nothing written) or :data:`ROWS_NON_FINITE` (a robot or valid human value is not finite).
+
+@helper
+def _closest_human_capsule(
+    capsule_a, capsule_b, i, robot_radius, positions, joint_valid, proximal, distal,
+    human_radius, closest,
+):  # fmt: skip
+    """Eq. 8: the valid human capsule closest to robot capsule ``i`` (the first on ties, as
+    :func:`numpy.argmin`), with the control point on the link's axis (its midpoint, or with
+    ``closest`` the point of the axis closest to the human axis) and the human axis point.
+
+    Returns ``(j, xc, xh, finite)``; ``j = -1`` when no human capsule is valid.
     """
-    nb_links = links.shape[0]
-    m = proximal.shape[0]
-    nv = qd.shape[0]
+    p0x, p0y, p0z = capsule_a[i, 0], capsule_a[i, 1], capsule_a[i, 2]
+    d1x, d1y, d1z = capsule_b[i, 0] - p0x, capsule_b[i, 1] - p0y, capsule_b[i, 2] - p0z
+    if closest:
+        mx, my, mz = 0.0, 0.0, 0.0
+    else:
+        mx = 0.5 * (p0x + capsule_b[i, 0])
+        my = 0.5 * (p0y + capsule_b[i, 1])
+        mz = 0.5 * (p0z + capsule_b[i, 2])
+    best = math.inf
+    jbest = -1
+    xc = (0.0, 0.0, 0.0)
+    xh = (0.0, 0.0, 0.0)
+    for j in range(proximal.shape[0]):
+        ja, jb = proximal[j], distal[j]
+        if not (joint_valid[ja] and joint_valid[jb]):
+            continue
+        q0x, q0y, q0z = positions[ja, 0], positions[ja, 1], positions[ja, 2]
+        d2x = positions[jb, 0] - q0x
+        d2y = positions[jb, 1] - q0y
+        d2z = positions[jb, 2] - q0z
+        if closest:
+            s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
+            cx, cy, cz = s * d1x + p0x, s * d1y + p0y, s * d1z + p0z
+        else:
+            # the point of the human axis closest to the link's midpoint
+            wx, wy, wz = mx - q0x, my - q0y, mz - q0z
+            t = clip01(
+                (wx * d2x + wy * d2y + wz * d2z)
+                / (d2x * d2x + d2y * d2y + d2z * d2z + ZERO_LENGTH_SQ)
+            )
+            cx, cy, cz = mx, my, mz
+        hx, hy, hz = t * d2x + q0x, t * d2y + q0y, t * d2z + q0z
+        ex, ey, ez = cx - hx, cy - hy, cz - hz
+        axis = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if closest:
+            d = axis - (robot_radius[i] + human_radius[j])
+        else:
+            d = axis - robot_radius[i] - human_radius[j]
+        if not math.isfinite(d):
+            return -1, xc, xh, False
+        if d < best or jbest < 0:
+            best = d
+            jbest = j
+            xc = (cx, cy, cz)
+            xh = (hx, hy, hz)
+    return jbest, xc, xh, True
+
+
+@helper
+def _human_point_motion(xh, positions, velocities, accelerations, omega, alpha, ja, jb):
+    """Eq. 22: velocity and acceleration of the point ``xh`` on the human link
+    :math:`J_a \\to J_{a+1}` (rigid motion with the bone's angular velocity and acceleration)."""
+    rx, ry, rz = xh[0] - positions[ja, 0], xh[1] - positions[ja, 1], xh[2] - positions[ja, 2]
+    wx, wy, wz = omega[jb, 0], omega[jb, 1], omega[jb, 2]
+    ax, ay, az = alpha[jb, 0], alpha[jb, 1], alpha[jb, 2]
+    wdx, wdy, wdz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+    v = (velocities[ja, 0] + wdx, velocities[ja, 1] + wdy, velocities[ja, 2] + wdz)
+    a = (
+        accelerations[ja, 0] + (wy * wdz - wz * wdy) + (ay * rz - az * ry),
+        accelerations[ja, 1] + (wz * wdx - wx * wdz) + (az * rx - ax * rz),
+        accelerations[ja, 2] + (wx * wdy - wy * wdx) + (ax * ry - ay * rx),
+    )
+    return v, a
+
+
+@helper
+def _jacobian_column(link_jacobian, i, c, p):
+    """Column ``c`` of the position Jacobian of point ``p`` fixed on link ``i`` (eq. 7):
+    :math:`J_p = J_{lin} - [p]_\\times J_{ang}`."""
+    px, py, pz = p
+    jl0, jl1, jl2 = link_jacobian[i, 0, c], link_jacobian[i, 1, c], link_jacobian[i, 2, c]
+    ja0, ja1, ja2 = link_jacobian[i, 3, c], link_jacobian[i, 4, c], link_jacobian[i, 5, c]
+    return (
+        jl0 - (-pz * ja1 + py * ja2),
+        jl1 - (pz * ja0 - px * ja2),
+        jl2 - (-py * ja0 + px * ja1),
+    )
+
+
+@helper
+def _control_point_motion(
+    link_jacobian, link_origin, link_omega, link_drift_origin, link_drift_alpha, i, p, qd
+):
+    """Velocity :math:`J_p\\dot q` and drift :math:`\\dot J_p\\dot q = a_o + \\alpha\\times r +
+    \\omega\\times(\\omega\\times r)` of the control point ``p`` on link ``i`` (eq. 7)."""
+    vcx, vcy, vcz = 0.0, 0.0, 0.0
+    for c in range(qd.shape[0]):
+        jx, jy, jz = _jacobian_column(link_jacobian, i, c, p)
+        vcx += jx * qd[c]
+        vcy += jy * qd[c]
+        vcz += jz * qd[c]
+    ox, oy, oz = p[0] - link_origin[i, 0], p[1] - link_origin[i, 1], p[2] - link_origin[i, 2]
+    lwx, lwy, lwz = link_omega[i, 0], link_omega[i, 1], link_omega[i, 2]
+    lax, lay, laz = link_drift_alpha[i, 0], link_drift_alpha[i, 1], link_drift_alpha[i, 2]
+    wox, woy, woz = lwy * oz - lwz * oy, lwz * ox - lwx * oz, lwx * oy - lwy * ox
+    drift = (
+        link_drift_origin[i, 0] + (lay * oz - laz * oy) + (lwy * woz - lwz * woy),
+        link_drift_origin[i, 1] + (laz * ox - lax * oz) + (lwz * wox - lwx * woz),
+        link_drift_origin[i, 2] + (lax * oy - lay * ox) + (lwx * woy - lwy * wox),
+    )
+    return (vcx, vcy, vcz), drift
+
+
+@helper
+def _distance_terms(p, xh, vc, vh, ah, drift, radius_sum, ds):
+    """Eq. 9 and the parts of its derivatives that do not depend on :math:`\\ddot q`:
+    :math:`h = \\|r\\| - \\rho - D_s`, :math:`\\dot h = n^T\\dot r`, the curvature term
+    :math:`(\\|\\dot r\\|^2 - \\dot h^2)/\\|r\\|`, :math:`n^T\\ddot x_h` and :math:`n^T\\dot J_p
+    \\dot q`, with :math:`r = x_c - x_h`, :math:`n = r/\\|r\\|`.
+
+    Returns ``(h, hd, curvature, human_acc_n, drift_n, n)``.
+    """
+    ex, ey, ez = p[0] - xh[0], p[1] - xh[1], p[2] - xh[2]
+    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if dist < MIN_POINT_DISTANCE:
+        dist = MIN_POINT_DISTANCE
+    nx, ny, nz = ex / dist, ey / dist, ez / dist
+    rdx, rdy, rdz = vc[0] - vh[0], vc[1] - vh[1], vc[2] - vh[2]
+    hd = nx * rdx + ny * rdy + nz * rdz
+    curv = ((rdx * rdx + rdy * rdy + rdz * rdz) - hd * hd) / dist
+    h = dist - radius_sum - ds
+    acc_n = nx * ah[0] + ny * ah[1] + nz * ah[2]
+    drift_n = nx * drift[0] + ny * drift[1] + nz * drift[2]
+    return h, hd, curv, acc_n, drift_n, (nx, ny, nz)
+
+
+@helper
+def _paper_row(h, hd, curv, acc_n, drift_n, n, params):
+    """Eqs. 10-13 and 17: the row :math:`a_{Bi} J_p \\ddot q \\le \\gamma/B_i - b_{Bi} - a_{Bi}
+    \\dot J_p\\dot q` as ``(gain, upper, B, violated)``, with :math:`a_{Bi} = \\partial B/\\partial
+    \\dot h\\, n^T` and gain :math:`= a_{Bi}\\cdot n`; violated (no row) where :math:`h \\le 0`."""
+    a_e, b_e = params.a_e, params.b_e
+    dB_dhd = 2.0 * a_e * b_e * hd / (1.0 + b_e * hd * hd) ** 2
+    if h > 0:
+        dB_dh = -1.0 / (h * (1.0 + h))
+        B = -math.log(h / (1.0 + h)) + a_e * b_e * hd * hd / (1.0 + b_e * hd * hd)
+    else:
+        dB_dh = math.nan
+        B = math.nan
+    b_b = dB_dh * hd + dB_dhd * (curv - acc_n)
+    nx, ny, nz = n
+    gain = (dB_dhd * nx) * nx + (dB_dhd * ny) * ny + (dB_dhd * nz) * nz
+    up = params.gamma / B - b_b - gain * drift_n
+    violated = not math.isfinite(up)
+    return gain, (-math.inf if violated else up), B, violated
+
+
+@helper
+def _exponential_row(h, hd, curv, acc_n, drift_n, n, params):
+    """:math:`\\ddot h + k_1\\dot h + k_0 h \\ge 0` with :math:`\\ddot h = n^T(J_p\\ddot q +
+    \\dot J_p\\dot q) + e - k_1\\dot h - k_0 h`, where :math:`e = \\text{curvature} -
+    n^T\\ddot x_h + k_1\\dot h + k_0 h`: the row :math:`-n^T J_p\\ddot q \\le n^T\\dot J_p\\dot q +
+    e` as ``(gain, upper, B, violated)``."""
+    e = curv - acc_n + params.k1 * hd + params.k0 * h
+    return -1.0, drift_n + e, math.nan, False
+
+
+_ROWS_SIGNATURE = int64(
+    # robot: capsules, barrier links, radii, link motion, link Jacobians, joint velocity
+    _R2, _R2, _RI1, _R1, _R2, _R2, _R2, _R2, _R3, _R1,
+    # human: joint motion, validity, capsule joints and radii
+    _R2, _R2, _R2, _R2, _R2, _RB1, _RI1, _RI1, _R1,
+    # settings: closest axis point (else the midpoint), paper barrier (else exponential)
+    boolean, boolean, _PARAMS,
+    # outputs: A, upper, h, hd, B, human capsule, control point, human point, violated
+    _F2, _F1, _F1, _F1, _F1, _I1, _F2, _F2, _B1,
+)  # fmt: skip
+
+
+@kernel(_ROWS_SIGNATURE)
+def barrier_rows_kernel(
+    capsule_a, capsule_b, links, robot_radius, link_origin, link_omega, link_drift_origin,
+    link_drift_alpha, link_jacobian, qd, positions, velocities, accelerations, omega, alpha,
+    joint_valid, proximal, distal, human_radius, closest, paper, params,
+    A, upper, h_out, hd_out, barrier, human_capsule, control_point, human_point, violated,
+):  # fmt: skip
+    """One barrier row per barrier link (:class:`hrcsafe.control.barriers.CapsuleBarrier`):
+    eq. 8, eq. 22, eq. 7, eq. 9, then the paper's barrier (eqs. 10-13, 17) or the exponential
+    one.
+
+    Returns :data:`ROWS_OK`, :data:`ROWS_NO_HUMAN` (no valid human capsule: nothing written)
+    or :data:`ROWS_NON_FINITE` (a robot or valid human coordinate is not finite).
+    """
     any_valid = False
-    for j in range(m):
+    for j in range(proximal.shape[0]):
         if joint_valid[proximal[j]] and joint_valid[distal[j]]:
             any_valid = True
             break
     if not any_valid:
         return ROWS_NO_HUMAN
-    ds = params[P_DS]
-    for k in range(nb_links):
+    for k in range(links.shape[0]):
         i = links[k]
-        p0x, p0y, p0z = capsule_a[i, 0], capsule_a[i, 1], capsule_a[i, 2]
-        d1x, d1y, d1z = capsule_b[i, 0] - p0x, capsule_b[i, 1] - p0y, capsule_b[i, 2] - p0z
-        if control_point_kind == MIDPOINT:
-            mx = 0.5 * (p0x + capsule_b[i, 0])
-            my = 0.5 * (p0y + capsule_b[i, 1])
-            mz = 0.5 * (p0z + capsule_b[i, 2])
+        j, p, xh, finite = _closest_human_capsule(
+            capsule_a, capsule_b, i, robot_radius, positions, joint_valid, proximal, distal,
+            human_radius, closest,
+        )  # fmt: skip
+        if not finite:
+            return ROWS_NON_FINITE
+        vh, ah = _human_point_motion(
+            xh, positions, velocities, accelerations, omega, alpha, proximal[j], distal[j]
+        )
+        vc, drift = _control_point_motion(
+            link_jacobian, link_origin, link_omega, link_drift_origin, link_drift_alpha, i, p, qd
+        )
+        h, hd, curv, acc_n, drift_n, n = _distance_terms(
+            p, xh, vc, vh, ah, drift, robot_radius[i] + human_radius[j], params.ds
+        )
+        if paper:
+            gain, up, B, bad = _paper_row(h, hd, curv, acc_n, drift_n, n, params)
         else:
-            mx, my, mz = 0.0, 0.0, 0.0
-        # eq. 8: the closest valid human capsule
-        best = math.inf
-        jbest = -1
-        xc = (0.0, 0.0, 0.0)
-        xh = (0.0, 0.0, 0.0)
-        for j in range(m):
-            ja, jb = proximal[j], distal[j]
-            if not (joint_valid[ja] and joint_valid[jb]):
-                continue
-            q0x, q0y, q0z = positions[ja, 0], positions[ja, 1], positions[ja, 2]
-            d2x = positions[jb, 0] - q0x
-            d2y = positions[jb, 1] - q0y
-            d2z = positions[jb, 2] - q0z
-            if control_point_kind == MIDPOINT:
-                # closest point of the human axis to the link's midpoint
-                wx, wy, wz = mx - q0x, my - q0y, mz - q0z
-                t = clip01(
-                    (wx * d2x + wy * d2y + wz * d2z)
-                    / (d2x * d2x + d2y * d2y + d2z * d2z + ZERO_LENGTH_SQ)
-                )
-                cx, cy, cz = mx, my, mz
-            else:
-                s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
-                cx, cy, cz = s * d1x + p0x, s * d1y + p0y, s * d1z + p0z
-            hx, hy, hz = t * d2x + q0x, t * d2y + q0y, t * d2z + q0z
-            ex, ey, ez = cx - hx, cy - hy, cz - hz
-            axis = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if control_point_kind == MIDPOINT:
-                d = axis - robot_radius[i] - human_radius[j]
-            else:
-                d = axis - (robot_radius[i] + human_radius[j])
-            if not math.isfinite(d):
-                return ROWS_NON_FINITE
-            if d < best or jbest < 0:
-                best = d
-                jbest = j
-                xc = (cx, cy, cz)
-                xh = (hx, hy, hz)
-        j = jbest
-        ja, jb = proximal[j], distal[j]
-        # eq. 22: motion of the human point on the link J_a -> J_a+1
-        rx, ry, rz = xh[0] - positions[ja, 0], xh[1] - positions[ja, 1], xh[2] - positions[ja, 2]
-        wx, wy, wz = omega[jb, 0], omega[jb, 1], omega[jb, 2]
-        ax, ay, az = alpha[jb, 0], alpha[jb, 1], alpha[jb, 2]
-        wdx, wdy, wdz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
-        vhx = velocities[ja, 0] + wdx
-        vhy = velocities[ja, 1] + wdy
-        vhz = velocities[ja, 2] + wdz
-        ahx = accelerations[ja, 0] + (wy * wdz - wz * wdy) + (ay * rz - az * ry)
-        ahy = accelerations[ja, 1] + (wz * wdx - wx * wdz) + (az * rx - ax * rz)
-        ahz = accelerations[ja, 2] + (wx * wdy - wy * wdx) + (ax * ry - ay * rx)
-        # the control point fixed on its link: velocity J_p qd and drift
-        px, py, pz = xc
-        vcx, vcy, vcz = 0.0, 0.0, 0.0
-        for c in range(nv):
-            jl0, jl1, jl2 = link_jacobian[i, 0, c], link_jacobian[i, 1, c], link_jacobian[i, 2, c]
-            ja0, ja1, ja2 = link_jacobian[i, 3, c], link_jacobian[i, 4, c], link_jacobian[i, 5, c]
-            # J_p = J_lin - [p]x J_ang
-            vcx += (jl0 - (-pz * ja1 + py * ja2)) * qd[c]
-            vcy += (jl1 - (pz * ja0 - px * ja2)) * qd[c]
-            vcz += (jl2 - (-py * ja0 + px * ja1)) * qd[c]
-        ox, oy, oz = px - link_origin[i, 0], py - link_origin[i, 1], pz - link_origin[i, 2]
-        lwx, lwy, lwz = link_omega[i, 0], link_omega[i, 1], link_omega[i, 2]
-        lax, lay, laz = link_drift_alpha[i, 0], link_drift_alpha[i, 1], link_drift_alpha[i, 2]
-        wox, woy, woz = lwy * oz - lwz * oy, lwz * ox - lwx * oz, lwx * oy - lwy * ox
-        drx = link_drift_origin[i, 0] + (lay * oz - laz * oy) + (lwy * woz - lwz * woy)
-        dry = link_drift_origin[i, 1] + (laz * ox - lax * oz) + (lwz * wox - lwx * woz)
-        drz = link_drift_origin[i, 2] + (lax * oy - lay * ox) + (lwx * woy - lwy * wox)
-        # eq. 9 and its derivatives (barrier_geometry)
-        ex, ey, ez = px - xh[0], py - xh[1], pz - xh[2]
-        dist = math.sqrt(ex * ex + ey * ey + ez * ez)
-        if dist < 1e-9:
-            dist = 1e-9
-        nx, ny, nz = ex / dist, ey / dist, ez / dist
-        rdx, rdy, rdz = vcx - vhx, vcy - vhy, vcz - vhz
-        hd = nx * rdx + ny * rdy + nz * rdz
-        curv = ((rdx * rdx + rdy * rdy + rdz * rdz) - hd * hd) / dist
-        h = dist - (robot_radius[i] + human_radius[j]) - ds
-        acc_n = nx * ahx + ny * ahy + nz * ahz
-        drift_n = nx * drx + ny * dry + nz * drz
-        if barrier_kind == HOCBF:
-            # n^T (J q̈ + drift) + e >= 0  <=>  -n^T J q̈ <= n^T drift + e
-            e = curv - acc_n + params[P_K1] * hd + params[P_K0] * h
-            gain = -1.0
-            up = drift_n + e
-            B = math.nan
-        else:
-            a_e, b_e = params[P_A_E], params[P_B_E]
-            dB_dhd = 2.0 * a_e * b_e * hd / (1.0 + b_e * hd * hd) ** 2
-            if h > 0:
-                dB_dh = -1.0 / (h * (1.0 + h))
-                B = -math.log(h / (1.0 + h)) + a_e * b_e * hd * hd / (1.0 + b_e * hd * hd)
-            else:
-                dB_dh = math.nan
-                B = math.nan
-            b_b = dB_dh * hd + dB_dhd * (curv - acc_n)
-            # a_B . n, with a_B = dB_dhd n (eq. 12)
-            gain = (dB_dhd * nx) * nx + (dB_dhd * ny) * ny + (dB_dhd * nz) * nz
-            up = params[P_GAMMA] / B - b_b - gain * drift_n
-        for c in range(nv):
-            jl0, jl1, jl2 = link_jacobian[i, 0, c], link_jacobian[i, 1, c], link_jacobian[i, 2, c]
-            ja0, ja1, ja2 = link_jacobian[i, 3, c], link_jacobian[i, 4, c], link_jacobian[i, 5, c]
-            jn = (
-                nx * (jl0 - (-pz * ja1 + py * ja2))
-                + ny * (jl1 - (pz * ja0 - px * ja2))
-                + nz * (jl2 - (-py * ja0 + px * ja1))
-            )
-            A[k, c] = gain * jn
-        bad = not math.isfinite(up)
-        violated[k] = bad and barrier_kind == PAPER
-        upper[k] = -math.inf if violated[k] else up
-        distance[k] = h + ds
+            gain, up, B, bad = _exponential_row(h, hd, curv, acc_n, drift_n, n, params)
+        # eqs. 15-16: the row's coefficients gain n^T J_p (zero for joints that do not move it)
+        for c in range(qd.shape[0]):
+            jx, jy, jz = _jacobian_column(link_jacobian, i, c, p)
+            A[k, c] = gain * (n[0] * jx + n[1] * jy + n[2] * jz)
+        upper[k] = up
+        violated[k] = bad
         h_out[k] = h
         hd_out[k] = hd
         barrier[k] = B
         human_capsule[k] = j
-        control_point[k, 0], control_point[k, 1], control_point[k, 2] = px, py, pz
+        control_point[k, 0], control_point[k, 1], control_point[k, 2] = p
         human_point[k, 0], human_point[k, 1], human_point[k, 2] = xh
     return ROWS_OK
 
 
-@kernel(void(_R2, _R1, _R1, _R1, float64, float64, float64, float64, _F2, _F1, _F1, _F1))
-def qp_terms_kernel(jacobian, xdd_des, drift, qd, alpha, beta, dt, damping, H, f, lb, ub):
-    """Cost and bounds of eq. 17 (:func:`hrcsafe.control.qp.assemble` and
-    :func:`~hrcsafe.control.qp.joint_bounds`).
+# ---------------------------------------------------------------------- QP terms (eq. 17)
 
-    :math:`H = J^TJ + \\lambda I`, :math:`f = -J^T(\\ddot x_{des} - \\dot J\\dot q)`,
-    ``lb = max(-alpha, (-beta - qd)/dt)``, ``ub = min(alpha, (beta - qd)/dt)``.
-    """
+
+@kernel(void(_R2, _R1, _R1, float64, _F2, _F1))
+def cartesian_cost_kernel(jacobian, xdd_des, drift, damping, H, f):
+    """The cost of eq. 17 for a Cartesian nominal acceleration:
+    :math:`H = J^TJ + \\lambda I`, :math:`f = -J^T(\\ddot x_{des} - \\dot J\\dot q)`."""
     rows, n = jacobian.shape
     for a in range(n):
         acc = 0.0
@@ -279,11 +332,6 @@ def qp_terms_kernel(jacobian, xdd_des, drift, qd, alpha, beta, dt, damping, H, f
             H[a, b] = s
             H[b, a] = s
         H[a, a] += damping
-        lo = (-beta - qd[a]) / dt
-        hi = (beta - qd[a]) / dt
-        # nan propagates, as through numpy.maximum / numpy.minimum
-        lb[a] = lo if (lo > -alpha or math.isnan(lo)) else -alpha
-        ub[a] = hi if (hi < alpha or math.isnan(hi)) else alpha
 
 
 @kernel(boolean(_R1, _R1, _R1, _F1, _F1, _I32))
@@ -492,9 +540,28 @@ def pd_kernel(
             out[r] += ref_acceleration[r]
 
 
+@helper
+def _table_reference(table, grid_step, duration, tau, rate, position, velocity, acceleration):
+    """A tabulated path's reference at path time ``tau``: linear interpolation in its table of
+    ``[p, v, a]`` rows (1-ms grid), velocity times ``rate``, acceleration times ``rate^2``."""
+    x = min(max(tau, 0.0), duration) / grid_step
+    k = min(int(x), table.shape[0] - 2)
+    w = x - k
+    for c in range(3):
+        position[c] = (1.0 - w) * table[k, c] + w * table[k + 1, c]
+        velocity[c] = ((1.0 - w) * table[k, 3 + c] + w * table[k + 1, 3 + c]) * rate
+        acceleration[c] = ((1.0 - w) * table[k, 6 + c] + w * table[k + 1, 6 + c]) * (rate * rate)
+
+
+@kernel(void(_R2, float64, float64, float64, float64, _F1, _F1, _F1))
+def table_reference_kernel(table, grid_step, duration, tau, rate, position, velocity, acceleration):
+    """:meth:`hrcsafe.control.trajectory.CartesianPath.reference` (:func:`_table_reference`)."""
+    _table_reference(table, grid_step, duration, tau, rate, position, velocity, acceleration)
+
+
 @kernel(
     void(_R2, float64, float64, float64, float64, _R2, _R1, _R2, _R2, _R1, _R1, _R1, boolean,
-         _F1, _F1, _F1, _F1)
+         _F1, _F1, _F1, _F1),
 )  # fmt: skip
 def reference_pd_kernel(
     table,
@@ -515,18 +582,11 @@ def reference_pd_kernel(
     ref_acceleration,
     out,
 ):
-    """The reference of a tabulated path at path time ``tau`` (``CartesianPath.reference``:
-    linear interpolation in its table of ``[p, v, a]`` rows, velocity times ``rate``,
-    acceleration times ``rate^2``) and the PD law of eq. 21 on it (:func:`pd_kernel`)."""
-    x = min(max(tau, 0.0), duration) / grid_step
-    k = min(int(x), table.shape[0] - 2)
-    w = x - k
-    for c in range(3):
-        ref_position[c] = (1.0 - w) * table[k, c] + w * table[k + 1, c]
-        ref_velocity[c] = ((1.0 - w) * table[k, 3 + c] + w * table[k + 1, 3 + c]) * rate
-        ref_acceleration[c] = ((1.0 - w) * table[k, 6 + c] + w * table[k + 1, 6 + c]) * (
-            rate * rate
-        )
+    """The path's reference at ``tau`` (:func:`_table_reference`) and the PD law of eq. 21 on
+    it (:func:`pd_kernel`), in one call."""
+    _table_reference(
+        table, grid_step, duration, tau, rate, ref_position, ref_velocity, ref_acceleration
+    )
     pd_kernel(
         ref_position,
         ref_velocity,

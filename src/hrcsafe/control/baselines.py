@@ -1,9 +1,9 @@
 """The industry baselines: speed and separation monitoring (ISO/TS 15066) and safety zones.
 
-Both keep the robot on its nominal path and only change *how fast* it moves along it: they set
-the progress rate :math:`\\kappa \\in [0, 1]` of the nominal tracker (time scaling), never the
-path. They wrap the nominal controller (the same QP as the barrier controller, without barrier
-rows) behind the same :class:`~hrcsafe.control.optimizer.Controller` interface.
+Both keep the robot on its nominal path and only change *how fast* it moves along it: they give
+the progress rate :math:`\\kappa \\in [0, 1]` of the nominal motion (time scaling), never the
+path; the safety filter takes it as its ``speed_scale`` argument (with the same QP as the
+barrier filter, without barrier rows).
 
 ``ssm`` -- speed and separation monitoring (ISO/TS 15066:2016, clause 5.5.4)
     The protective separation distance for a robot approaching at speed :math:`v_r`
@@ -30,19 +30,17 @@ rows) behind the same :class:`~hrcsafe.control.optimizer.Controller` interface.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hrcsafe.config import Settings, flag, number
-from hrcsafe.control.nominal import NominalTracker
-from hrcsafe.control.optimizer import ControlOutput, SafetyController
 from hrcsafe.errors import ConfigError
 from hrcsafe.geometry.capsules import capsule_pair_distances
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
-from hrcsafe.robot.model import RobotKinematics
-from hrcsafe.settings import ControllerSettings
+from hrcsafe.robot.model import RobotModel
 
 FloatArray = NDArray[np.float64]
 
@@ -159,47 +157,54 @@ def zone_scale(separation: float, z: ZoneSettings) -> float:
     return 1.0
 
 
-class SpeedScalingController:
-    """A nominal controller whose path speed is scaled by a separation law (ssm or zones).
+class SpeedScaling(Protocol):
+    """A safety function that scales the nominal motion's speed (the filter's
+    ``speed_scale`` argument)."""
+
+    name: str
+
+    def scale(self, t: float, q: FloatArray, human: HumanState) -> float:
+        """The speed scale :math:`\\kappa \\in [0, 1]` at time ``t`` [s] for the robot at ``q``."""
+        ...
+
+
+class SeparationScaling:
+    """Speed scaling by the separation between the robot's and the person's capsules: the base
+    of :class:`SpeedSeparationMonitor` and :class:`SafetyZones`.
+
+    :math:`\\kappa` follows the law's target but falls at most as fast as braking at the
+    law's ``deceleration`` along the path allows, and rises at most at ``resume_rate``; an
+    unusable human state (invalid, non-finite) targets 0.
 
     Parameters
     ----------
-    name : {"ssm", "zones"}
-        Which law.
-    inner : SafetyController
-        The nominal controller (built with ``use_barriers=False``).
+    robot : RobotModel
+        The arm and its capsules.
     skeleton : Skeleton
         The human model.
-    law : SsmSettings or ZoneSettings
-        The law's parameters.
+    path_speed : float
+        The nominal motion's speed [m/s] at :math:`\\kappa = 1` (the path's cruise speed).
     """
+
+    name = "separation"
 
     def __init__(
         self,
-        name: str,
-        inner: SafetyController,
+        robot: RobotModel,
         skeleton: Skeleton,
-        law: SsmSettings | ZoneSettings,
+        settings: SsmSettings | ZoneSettings,
+        path_speed: float,
     ) -> None:
-        if name not in ("ssm", "zones"):
-            raise ConfigError("controller", name, '"ssm" or "zones"')
-        self.name = name
-        self.inner = inner
-        self.law = law
+        self.robot = robot
         self.skeleton = skeleton
-        self.tracker: NominalTracker = inner.tracker
-        self.settings: ControllerSettings = inner.settings
+        self.settings = settings
+        self.path_speed = float(path_speed)
         self.kappa = 1.0
         self.separation = float("inf")
         self._last_t: float | None = None
-        self._path_speed = inner.tracker.path.speed
-
-    @property
-    def kinematics(self) -> RobotKinematics | None:
-        return self.inner.kinematics
 
     def _separation(self, q: FloatArray, human: HumanState) -> float:
-        robot = self.inner.robot
+        robot = self.robot
         sk = self.skeleton
         a, b = robot.capsules_at(q)
         ha, hb = sk.capsule_endpoints(human.positions)
@@ -209,18 +214,10 @@ class SpeedScalingController:
         d = capsule_pair_distances(a, b, robot.capsules.radius, ha, hb, sk.capsule_radius, valid)
         return float(np.min(d.distance))
 
-    def _target(self, human: HumanState) -> float:
-        d = self.separation
-        if isinstance(self.law, ZoneSettings):
-            return zone_scale(d, self.law)
-        if self.law.measured_human_speed:
-            v = human.velocities[human.joint_valid]
-            v_h = float(np.max(np.linalg.norm(v, axis=1))) if v.size else ISO13855_SPEED
-        else:
-            v_h = iso13855_human_speed(d)
-        return min(1.0, allowed_robot_speed(d, v_h, self.law) / self._path_speed)
+    def _target(self, human: HumanState) -> float:  # pragma: no cover - set by the subclasses
+        raise NotImplementedError
 
-    def step(self, t: float, q: FloatArray, qd: FloatArray, human: HumanState) -> ControlOutput:
+    def scale(self, t: float, q: FloatArray, human: HumanState) -> float:
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
         if human.valid and human.is_finite():
@@ -230,9 +227,45 @@ class SpeedScalingController:
             self.separation = float("nan")
             target = 0.0
         # brake at the deceleration limit, resume at a bounded rate
-        down = self.law.deceleration / self._path_speed * dt
-        up = self.law.resume_rate * dt
+        law = self.settings
+        down = law.deceleration / self.path_speed * dt
+        up = law.resume_rate * dt
         self.kappa = float(np.clip(target, self.kappa - down, self.kappa + up))
         self.kappa = min(1.0, max(0.0, self.kappa))
-        self.inner.speed_scale = self.kappa
-        return self.inner.step(t, q, qd, human)
+        return self.kappa
+
+
+class SpeedSeparationMonitor(SeparationScaling):
+    """ISO/TS 15066 speed and separation monitoring (``ssm``; module docstring)."""
+
+    name = "ssm"
+    settings: SsmSettings
+
+    def __init__(
+        self, robot: RobotModel, skeleton: Skeleton, settings: SsmSettings, path_speed: float
+    ) -> None:
+        super().__init__(robot, skeleton, settings, path_speed)
+
+    def _target(self, human: HumanState) -> float:
+        d = self.separation
+        if self.settings.measured_human_speed:
+            v = human.velocities[human.joint_valid]
+            v_h = float(np.max(np.linalg.norm(v, axis=1))) if v.size else ISO13855_SPEED
+        else:
+            v_h = iso13855_human_speed(d)
+        return min(1.0, allowed_robot_speed(d, v_h, self.settings) / self.path_speed)
+
+
+class SafetyZones(SeparationScaling):
+    """The green / yellow / red zones of the paper's Fig. 1 (``zones``; module docstring)."""
+
+    name = "zones"
+    settings: ZoneSettings
+
+    def __init__(
+        self, robot: RobotModel, skeleton: Skeleton, settings: ZoneSettings, path_speed: float
+    ) -> None:
+        super().__init__(robot, skeleton, settings, path_speed)
+
+    def _target(self, human: HumanState) -> float:
+        return zone_scale(self.separation, self.settings)

@@ -8,22 +8,23 @@
    \\; \\|\\ddot q\\|_\\infty \\le \\alpha,
    \\; \\|\\dot q + \\ddot q\\,\\Delta t\\|_\\infty \\le \\beta
 
-In the solver's form :math:`\\tfrac12 x^T H x + f^T x`, with
-:math:`H = J^TJ + \\lambda I` and :math:`f = -J^T(\\ddot x_{des} - \\dot J\\dot q)`.  The joint
-bounds are simple bounds ``lb <= x <= ub``; the barriers give general rows ``A x <= upper``.
-Building and solving are separate so that a problem can be inspected, saved and re-solved with
-another solver.  :func:`assemble_cycle` is the safety cycle's path: the same cost and bounds
-from one compiled kernel call (:func:`hrcsafe.control._kernels.qp_terms_kernel`).
+In the solver's form :math:`\\tfrac12 x^T H x + f^T x`.  The cost comes from the nominal
+motion (:func:`cartesian_cost` for a Cartesian acceleration, :func:`joint_cost` for a joint
+acceleration); the joint limits (:mod:`hrcsafe.control.limits`) give simple bounds
+``lb <= x <= ub``; the barriers (:mod:`hrcsafe.control.barriers`) give general rows
+``A x <= upper``.  Building and solving are separate (:mod:`hrcsafe.control.solver`) so that a
+problem can be inspected, saved and re-solved with another solver.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.control._kernels import qp_terms_kernel
+from hrcsafe.control._kernels import cartesian_cost_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -76,84 +77,67 @@ class QPProblem(NamedTuple):
         return v
 
 
-def joint_bounds(
-    qd: FloatArray, alpha: float, beta: float, dt: float
+def cartesian_cost(
+    jacobian: FloatArray, xdd_des: FloatArray, drift: FloatArray, damping: float
 ) -> tuple[FloatArray, FloatArray]:
-    """Acceleration bounds of eq. 17: :math:`|\\ddot q| \\le \\alpha`,
-    :math:`|\\dot q + \\ddot q\\,\\Delta t| \\le \\beta`.
+    """``(H, f)`` of eq. 17 for a desired end-effector acceleration.
 
-    When the current speed already exceeds ``beta`` by more than ``alpha * dt`` the interval is
-    empty (``lb > ub``): the QP is infeasible and the fallback brakes.
-    """
-    lb = np.maximum(-alpha, (-beta - qd) / dt)
-    ub = np.minimum(alpha, (beta - qd) / dt)
-    return lb, ub
-
-
-def assemble(
-    jacobian: FloatArray,
-    task_acc: FloatArray,
-    lb: FloatArray,
-    ub: FloatArray,
-    A: FloatArray,
-    upper: FloatArray,
-    damping: float,
-    row_names: tuple[str, ...] = (),
-) -> QPProblem:
-    """The QP of eq. 17 from the task Jacobian and the wanted task-space acceleration.
-
-    Parameters
-    ----------
-    jacobian : FloatArray, shape (6, nv)
-        :math:`J_{rob}`.
-    task_acc : FloatArray, shape (6,)
-        :math:`\\ddot x_{des} - \\dot J_{rob}\\dot q`.
-    lb, ub : FloatArray, shape (nv,)
-        Joint acceleration bounds (:func:`joint_bounds`).
-    A, upper : FloatArray
-        Barrier rows and their bounds.
-    damping : float
-        :math:`\\lambda`.
-    """
-    H = jacobian.T @ jacobian
-    H[np.diag_indices_from(H)] += damping
-    f = -(jacobian.T @ task_acc)
-    return QPProblem(H, f, lb, ub, A, upper, row_names)
-
-
-def assemble_cycle(
-    jacobian: FloatArray,
-    xdd_des: FloatArray,
-    drift: FloatArray,
-    qd: FloatArray,
-    alpha: float,
-    beta: float,
-    dt: float,
-    damping: float,
-    A: FloatArray,
-    upper: FloatArray,
-    row_names: tuple[str, ...] = (),
-) -> QPProblem:
-    """``assemble(jacobian, xdd_des - drift, *joint_bounds(qd, alpha, beta, dt), A, upper,
-    damping, row_names)`` in one kernel call (the same formulas).
+    .. math:: H = J^TJ + \\lambda I, \\qquad f = -J^T(\\ddot x_{des} - \\dot J\\dot q)
 
     Parameters
     ----------
     jacobian : FloatArray, shape (6, nv)
         :math:`J_{rob}`.
     xdd_des, drift : FloatArray, shape (6,)
-        :math:`\\ddot x_{des}` (eq. 21) and :math:`\\dot J_{rob}\\dot q`.
-    qd : FloatArray, shape (nv,)
-        Joint velocities [rad/s].
-    alpha, beta, dt, damping : float
-        The bounds and :math:`\\Delta t` of eq. 17 and :math:`\\lambda`.
-    A, upper : FloatArray
-        Barrier rows and their bounds.
+        :math:`\\ddot x_{des}` (eq. 21) and :math:`\\dot J_{rob}\\dot q` [m/s^2, rad/s^2].
+    damping : float
+        :math:`\\lambda`.
     """
     n = jacobian.shape[1]
     H = np.empty((n, n))
     f = np.empty(n)
-    lb = np.empty(n)
-    ub = np.empty(n)
-    qp_terms_kernel(jacobian, xdd_des, drift, qd, alpha, beta, dt, damping, H, f, lb, ub)
-    return QPProblem(H, f, lb, ub, A, upper, row_names)
+    cartesian_cost_kernel(jacobian, xdd_des, drift, damping, H, f)
+    return H, f
+
+
+def joint_cost(qdd_des: FloatArray, damping: float) -> tuple[FloatArray, FloatArray]:
+    """``(H, f)`` for a desired joint acceleration: :math:`\\|\\ddot q - \\ddot q_{des}\\|^2 +
+    \\lambda\\|\\ddot q\\|^2`, i.e. :math:`H = (1 + \\lambda) I`, :math:`f = -\\ddot q_{des}`."""
+    qdd_des = np.asarray(qdd_des, dtype=float)
+    n = qdd_des.shape[0]
+    return np.eye(n) * (1.0 + damping), -qdd_des
+
+
+def assemble(
+    H: FloatArray,
+    f: FloatArray,
+    bounds: Sequence[tuple[FloatArray, FloatArray]],
+    rows: Sequence[tuple[FloatArray, FloatArray, tuple[str, ...]]] = (),
+) -> QPProblem:
+    """The QP from a cost, the bounds of every limit and the rows of every barrier.
+
+    Parameters
+    ----------
+    H, f : FloatArray
+        The cost (:func:`cartesian_cost` or :func:`joint_cost`).
+    bounds : sequence of (lb, ub)
+        Each limit's bounds; the problem keeps their intersection.
+    rows : sequence of (A, upper, names)
+        Each barrier's rows; the problem stacks them.
+    """
+    n = f.shape[0]
+    if bounds:
+        lb, ub = bounds[0]
+        for lo, hi in bounds[1:]:
+            lb, ub = np.maximum(lb, lo), np.minimum(ub, hi)
+    else:
+        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+    if len(rows) == 1:
+        A, upper, names = rows[0]
+    elif rows:
+        A = np.vstack([r[0] for r in rows])
+        upper = np.concatenate([r[1] for r in rows])
+        names = tuple(name for r in rows for name in r[2])
+    else:
+        A, upper, names = np.zeros((0, n)), np.zeros(0), ()
+    return QPProblem(H, f, lb, ub, A, upper, names)

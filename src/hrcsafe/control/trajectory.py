@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 
+from hrcsafe.control._kernels import table_reference_kernel
 from hrcsafe.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -94,9 +95,10 @@ class CartesianPath:
         # tabulate the reference once (1 ms grid); reference() interpolates linearly, which is
         # exact to O(dt^2) and keeps the spline evaluations out of the control cycle
         n = max(2, int(np.ceil(self.duration / self.TABLE_DT)) + 1)
-        self._grid = np.linspace(0.0, self.duration, n)
-        self._grid_step = self.duration / (n - 1)
-        prog = np.array([self._progress(float(tk)) for tk in self._grid])
+        grid = np.linspace(0.0, self.duration, n)
+        #: grid step [s] of :attr:`table`
+        self.grid_step = self.duration / (n - 1)
+        prog = np.array([self._progress(float(tk)) for tk in grid])
         sa, sda, sdda = prog[:, 0], prog[:, 1:2], prog[:, 2:3]
         u = self._u_of_s(sa)
         du = self._u_of_s(sa, 1)[:, None]
@@ -104,9 +106,11 @@ class CartesianPath:
         p1 = self._spline(u, 1)
         dp = p1 * du  # dp/ds
         ddp = self._spline(u, 2) * du * du + p1 * ddu  # d2p/ds2
-        self._table = np.concatenate(
+        #: the reference ``[p, v, a]`` (n, 9) [m, m/s, m/s^2] on the grid (read-only)
+        self.table = np.concatenate(
             [self._spline(u), dp * sda, ddp * sda * sda + dp * sdda], axis=1
         )
+        self.table.flags.writeable = False
 
     # ---------------------------------------------------------------- timing s(t)
     def _progress(self, t: float) -> tuple[float, float, float]:
@@ -151,17 +155,9 @@ class CartesianPath:
         ``rate`` [-] is the current progress rate dτ/dt of a governed reference: the velocity
         scales with it and the acceleration with its square.
         """
-        x = min(max(t, 0.0), self.duration) / self._grid_step
-        k = min(int(x), len(self._grid) - 2)
-        w = x - k
-        row = (1.0 - w) * self._table[k] + w * self._table[k + 1]
-        return Reference(
-            row[:3],
-            row[3:6] * rate,
-            row[6:] * (rate * rate),
-            self.rotation,
-            bool(t >= self.duration),
-        )
+        p, v, a = np.empty(3), np.empty(3), np.empty(3)
+        table_reference_kernel(self.table, self.grid_step, self.duration, t, rate, p, v, a)
+        return Reference(p, v, a, self.rotation, bool(t >= self.duration))
 
     def sample_positions(self, n: int = 400) -> FloatArray:
         """``n`` points [m] along the path (for path deviation and reachability checks)."""

@@ -32,9 +32,9 @@ of a person in a T-pose; when the robot moves it is the person's right arm.  Her
   position-based motions carry swing rates only; see :mod:`hrcsafe.human.motion`.)  The paper's
   "elbow orientation = the third link" is the bone ending at ``r_wrist``: the elbow's bone is
   the forearm, and its rates are reported at joint ``r_wrist`` of the filter bank.
-* **Cameras**: two :class:`~hrcsafe.tracking.cameras.SimulatedCamera` at 30 Hz, asynchronous, with
+* **Cameras**: two :class:`~hrcsafe.sim.cameras.SimulatedCamera` at 30 Hz, asynchronous, with
   the latencies, clock jitter, noise and calibration error of
-  :func:`~hrcsafe.tracking.cameras.default_camera_pair` (main: the paper's R; secondary: standard
+  :func:`~hrcsafe.sim.cameras.default_camera_pair` (main: the paper's R; secondary: standard
   deviations 3 times larger, 60 ± 10 ms latency, 1 cm / 0.5° calibration error), re-placed to
   look at the emulator: the main one 3 m in front of it (as the paper's D415), the secondary
   front-right and higher.  Line-of-sight occlusion is on (the arm stays visible).
@@ -42,7 +42,7 @@ of a person in a T-pose; when the robot moves it is the person's right arm.  Her
   the Table 1 gates, ``reinit_after_s = 0.1 s`` and ``timeout_s = 0.2 s`` (as the loop's
   tracking chain).  Camera -> robot transforms: the main camera's **true pose** (eq. 20 with a
   perfect marker), the secondary's from the **eq. 18 calibration** against the main camera on
-  the emulator at rest (:func:`hrcsafe.sim.tracking_chain.calibrate`, 1 s of frames), which
+  the emulator at rest (:func:`hrcsafe.sim.perception.simulate_setup`, 1 s of frames), which
   removes most of the secondary's calibration error.  The bank is read every ``tick_s``
   (0.04 s, Table 1) at the tick's time.
 
@@ -125,10 +125,10 @@ from hrcsafe.human.motion import bone_frames, bone_orientations
 from hrcsafe.human.scripted import BodyDimensions, StandingHuman, min_jerk
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState
+from hrcsafe.sim.cameras import CameraConfig, SimulatedCamera, default_camera_pair, look_at
+from hrcsafe.sim.perception import TrackingSetup, simulate_setup
 from hrcsafe.sim.scenario import TrackingSpec
-from hrcsafe.sim.tracking_chain import TrackingSetup, calibrate
 from hrcsafe.tracking.bank import TrackerBank
-from hrcsafe.tracking.cameras import CameraConfig, SimulatedCamera, default_camera_pair, look_at
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import PAPER_LKF_R
 from hrcsafe.tracking.qekf import PAPER_EKF_R
@@ -530,17 +530,17 @@ def _calibrated_fusion(
 ) -> dict[str, FusionCamera]:
     """Bank cameras: the main camera's true pose, the others calibrated by eq. 18 against it.
 
-    :func:`hrcsafe.sim.tracking_chain.calibrate` on the first instant of ``motion`` held still
-    (1 s of frames), with a perfect marker (no noise) for the main camera (eq. 20).
+    :func:`hrcsafe.sim.perception.simulate_setup` on the first instant of ``motion`` held
+    still (1 s of frames), with a perfect marker (no noise) for the main camera (eq. 20).
     """
     setup = TrackingSetup(
         spec=TrackingSpec(marker_noise_m=0.0, marker_noise_deg=0.0),
         cameras=tuple(configs),
         noise_factors=tuple(factors),
     )
-    cal = calibrate(setup, motion, skeleton, seed)
+    cal, _ = simulate_setup(setup, motion, skeleton, seed)
     return {
-        k: dataclasses.replace(v, transform=cal.camera_to_robot[k])
+        k: dataclasses.replace(v, transform=cal.cameras[k].transform)
         for k, v in _fusion_cameras(configs, factors).items()
     }
 

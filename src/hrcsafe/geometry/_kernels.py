@@ -12,7 +12,7 @@ and no kernel ever compiles inside a control cycle.  The scalar helpers are inli
 kernels that call them.
 
 :func:`line_of_sight_kernel` and :func:`transform_rows_kernel` serve the simulated cameras
-(:mod:`hrcsafe.tracking.cameras`): the occlusion test of a whole skeleton and the frame change
+(:mod:`hrcsafe.sim.cameras`): the occlusion test of a whole skeleton and the frame change
 of its joints, one call per camera frame.
 """
 

@@ -4,7 +4,7 @@ and :class:`SampledMotion` (splines through sampled joint positions).
 A motion answers :meth:`HumanMotion.state` with a :class:`~hrcsafe.human.state.HumanState` in the
 world (robot base) frame: per joint the position, velocity and acceleration, and the orientation,
 angular velocity and angular acceleration of the bone that ends at the joint (the vectors of
-eq. 19).  Simulated cameras (:mod:`hrcsafe.tracking.cameras`) turn it into measurements; the
+eq. 19).  Simulated cameras (:mod:`hrcsafe.sim.cameras`) turn it into measurements; the
 metrics compare the tracker against it.
 
 Bone frames (:func:`bone_orientations`)

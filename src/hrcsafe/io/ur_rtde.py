@@ -1,4 +1,4 @@
-"""A real UR robot behind the :class:`~hrcsafe.sim.robot.Robot` protocol, through ``ur_rtde``.
+"""A real UR robot behind the :class:`~hrcsafe.robot.interface.Robot` protocol, through ``ur_rtde``.
 
 The controller commands joint accelerations held for one period; a UR controller takes joint
 *velocity* targets with an acceleration limit (``speedj``). :class:`URRTDERobot` integrates the
@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hrcsafe.errors import HrcsafeError
-from hrcsafe.sim.robot import JointState
+from hrcsafe.robot.interface import JointState
 
 FloatArray = NDArray[np.float64]
 

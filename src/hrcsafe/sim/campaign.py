@@ -37,7 +37,7 @@ from hrcsafe.sim.scenario import Scenario, parse_scenario
 
 BACKENDS = ("process", "dask")
 
-#: The default camera positions of :func:`hrcsafe.tracking.cameras.default_camera_pair`.
+#: The default camera positions of :func:`hrcsafe.sim.cameras.default_camera_pair`.
 _CAMERA_EYES = ((-1.2, -2.3, 1.6), (-0.6, 2.5, 0.9))
 
 #: Human-speed buckets [m/s] of the contact report.

@@ -1,20 +1,11 @@
-"""The human end of the loop: motions from a scenario, and how the controller perceives them.
-
-:func:`build_human` turns a scenario's ``[human]`` table into a ground-truth
-:class:`~hrcsafe.human.motion.HumanMotion` expressed in the robot base frame.
-A :class:`Perception` produces the :class:`HumanState` the controller sees:
-
-``ground_truth``
-    The true state (issue 2's set-up: the capsules of a scripted or recorded motion).
-``cameras``
-    Simulated skeleton cameras -> calibration -> bank of Kalman filters -> Skeleton Bones
-    (:mod:`hrcsafe.sim.tracking_chain`).
-"""
+"""The simulated person: :func:`build_human` turns a scenario's ``[human]`` table into a
+ground-truth :class:`~hrcsafe.human.motion.HumanMotion` expressed in the robot base frame (how the
+runtime perceives it is :mod:`hrcsafe.sim.perception`)."""
 
 from __future__ import annotations
 
 import math
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,25 +18,6 @@ from hrcsafe.human.state import HumanState
 from hrcsafe.sim.scenario import HumanSpec, ScriptedHumanSpec, ViconHumanSpec
 
 FloatArray = NDArray[np.float64]
-
-
-class Perception(Protocol):
-    """How the controller learns about the human."""
-
-    mode: str
-
-    def observe(self, t: float, q: FloatArray) -> HumanState:
-        """The human state available to the controller at time ``t`` (robot at ``q``)."""
-        ...
-
-    def truth_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]] | None:
-        """True joint positions ``(N, J, 3)`` [m] and where they are known ``(N, J)``, at each
-        of ``times`` (N,) [s], for scoring after the run (``None`` when there is no human)."""
-        ...
-
-    def summary(self) -> dict[str, Any]:
-        """Extra keys for the run summary."""
-        ...
 
 
 def transform_state(state: HumanState, T: RigidTransform) -> HumanState:
@@ -210,41 +182,3 @@ def build_human(spec: HumanSpec, skeleton: Skeleton, world_to_base: RigidTransfo
     if isinstance(spec, ViconHumanSpec):
         return FramedMotion(vicon_from_spec(spec, skeleton), world_to_base)
     return NoHuman(skeleton)
-
-
-class GroundTruthPerception:
-    """The controller sees the true human state (optionally delayed by ``latency_s``)."""
-
-    mode = "ground_truth"
-
-    def __init__(self, motion: HumanMotion, latency_s: float = 0.0) -> None:
-        self.motion = motion
-        self.latency_s = latency_s
-        self._is_empty = isinstance(motion, NoHuman)
-
-    def observe(self, t: float, q: FloatArray) -> HumanState:
-        return self.motion.state(max(0.0, t - self.latency_s))
-
-    def truth_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]] | None:
-        return None if self._is_empty else joint_positions_many(self.motion, times)
-
-    def summary(self) -> dict[str, Any]:
-        return {}
-
-
-def build_perception(
-    mode: str,
-    motion: HumanMotion,
-    skeleton: Skeleton,
-    robot: Any,
-    scenario: Any,
-    ds: float,
-) -> Perception:
-    """``ground_truth`` or ``cameras`` perception for a run (``ds``: the controller's D_s [m])."""
-    if mode == "ground_truth":
-        return GroundTruthPerception(motion, scenario.tracking.latency_s)
-    if mode == "cameras":
-        from hrcsafe.sim.tracking_chain import CameraPerception
-
-        return CameraPerception(motion, skeleton, robot, scenario, ds)
-    raise ConfigError("tracking.mode", mode, '"ground_truth" or "cameras"')

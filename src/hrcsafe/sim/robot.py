@@ -1,59 +1,29 @@
-"""The robot end of the loop: a :class:`Robot` protocol and the simulated UR5 bridge.
+"""The simulated arm: a kinematic double integrator behind the :class:`~hrcsafe.robot.Robot`
+protocol.
 
-A real driver (for example an RTDE client sending ``speedj`` commands) implements the same
-protocol: it takes joint acceleration commands and reports its joint state, so it can replace
-:class:`SimulatedRobot` without touching the controller.
+The safety runtime hands it a command at the bridge's ticks (Table 1: every 8 ms, as through
+the UR5 bridge); between ticks the command is held.  The simulator's clock integrates it between
+the runtime's events (:meth:`SimulatedRobot.advance`).
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hrcsafe.errors import HrcsafeError
+from hrcsafe.robot.interface import JointState
 from hrcsafe.sim._kernels import integrate_steps
 
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True, eq=False)
-class JointState:
-    """Measured joint state.
-
-    Attributes
-    ----------
-    q : FloatArray
-        Joint positions [rad].
-    qd : FloatArray
-        Joint velocities [rad/s].
-    """
-
-    q: FloatArray
-    qd: FloatArray
-
-
-class Robot(Protocol):
-    """What the loop needs of a robot (simulated or real)."""
-
-    def state(self) -> JointState:
-        """The latest measured joint state."""
-        ...
-
-    def command(self, qdd: FloatArray) -> None:
-        """Send a joint acceleration command [rad/s^2], held until the next command."""
-        ...
-
-
 class SimulatedRobot:
     """A kinematic double integrator with the arm's position and velocity limits.
 
-    The command reaches the joints only at the bridge's ticks (Table 1: every 8 ms), as through
-    the UR5 bridge; between ticks the last command is held.  Integration is semi-implicit Euler
-    at ``dt``; velocities are clamped to ``qd_limit`` and positions to ``[q_lower, q_upper]``
-    (a joint at its limit stops).
+    Integration is semi-implicit Euler; velocities are clamped to ``qd_limit`` and positions to
+    ``[q_lower, q_upper]`` (a joint at its limit stops).  :meth:`stop` brakes every joint at
+    ``stop_deceleration`` until the next command.
 
     Parameters
     ----------
@@ -63,40 +33,48 @@ class SimulatedRobot:
         Joint position limits [rad].
     qd_limit : array_like
         Joint speed limits [rad/s].
+    stop_deceleration : float
+        Braking deceleration [rad/s^2] of :meth:`stop`.
     """
 
     def __init__(
-        self, q0: ArrayLike, q_lower: ArrayLike, q_upper: ArrayLike, qd_limit: ArrayLike
+        self,
+        q0: ArrayLike,
+        q_lower: ArrayLike,
+        q_upper: ArrayLike,
+        qd_limit: ArrayLike,
+        stop_deceleration: float = 10.0,
     ) -> None:
         self.q = np.asarray(q0, dtype=float).copy()
         self.qd = np.zeros_like(self.q)
         self.q_lower = np.asarray(q_lower, dtype=float)
         self.q_upper = np.asarray(q_upper, dtype=float)
         self.qd_limit = np.asarray(qd_limit, dtype=float)
-        self._pending = np.zeros_like(self.q)
+        if not (np.isfinite(stop_deceleration) and stop_deceleration > 0):
+            raise HrcsafeError(f"stop_deceleration must be > 0 rad/s^2, got {stop_deceleration}")
+        self.stop_deceleration = float(stop_deceleration)
         self._active = np.zeros_like(self.q)
+        self._braking = False
 
     def state(self) -> JointState:
         return JointState(self.q.copy(), self.qd.copy())
 
     def command(self, qdd: FloatArray) -> None:
+        """Hold the joint accelerations ``qdd`` [rad/s^2] from now on."""
         qdd = np.asarray(qdd, dtype=float)
         if qdd.shape != self.q.shape or not np.isfinite(qdd).all():
             raise HrcsafeError(
                 f"robot command must be {self.q.shape[0]} finite accelerations, got {qdd!r}"
             )
-        self._pending = qdd.copy()
+        self._active = qdd.copy()
+        self._braking = False
 
-    def bridge_tick(self) -> None:
-        """Latch the pending command (called at the bridge rate)."""
-        self._active = self._pending
-
-    def integrate(self, dt: float) -> None:
-        """Advance the joints by one step of ``dt`` [s] under the active command."""
-        self.advance(1, dt, np.empty((1, self.q.shape[0])), np.empty((1, self.q.shape[0])))
+    def stop(self) -> None:
+        """Brake every joint to rest at ``stop_deceleration`` (until the next command)."""
+        self._braking = True
 
     def advance(self, n: int, dt: float, q_out: FloatArray, qd_out: FloatArray) -> None:
-        """Advance ``n`` steps of ``dt`` [s] under the active command, in one compiled call.
+        """Advance ``n`` steps of ``dt`` [s] under the held command, in one compiled call.
 
         Per step and joint (semi-implicit Euler):
         ``qd = clip(qd + qdd dt, -qd_limit, qd_limit)``, ``q = q + qd dt``; a joint beyond its
@@ -116,6 +94,17 @@ class SimulatedRobot:
             raise HrcsafeError(f"advance: {n} steps do not fit output rows {q_out.shape[0]}")
         q, qd = self.q.copy(), self.qd.copy()
         integrate_steps(
-            q, qd, self._active, n, dt, self.q_lower, self.q_upper, self.qd_limit, q_out, qd_out
+            q,
+            qd,
+            self._active,
+            n,
+            dt,
+            self.q_lower,
+            self.q_upper,
+            self.qd_limit,
+            self._braking,
+            self.stop_deceleration,
+            q_out,
+            qd_out,
         )
         self.q, self.qd = q, qd

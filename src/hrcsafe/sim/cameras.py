@@ -1,8 +1,9 @@
-"""Simulated RGB-D skeleton cameras (paper Sections 6.1-6.2, 7.1) and the source protocol.
+"""Simulated RGB-D skeleton cameras (paper Sections 6.1-6.2, 7.1).
 
-A :class:`SkeletonSource` delivers :class:`~hrcsafe.tracking.frames.SkeletonFrame` objects that
-have *arrived* by a given time, so the tracking loop can run at any rate; real cameras plug in
-behind the same protocol.  :class:`SimulatedCamera` produces them from a ground-truth
+A :class:`~hrcsafe.tracking.sources.SkeletonSource` delivers
+:class:`~hrcsafe.tracking.frames.SkeletonFrame` objects that have *arrived* by a given time, so
+the tracking loop can run at any rate; real cameras plug in behind the same protocol.
+:class:`SimulatedCamera` produces them from a ground-truth
 :class:`~hrcsafe.human.motion.HumanMotion`, with the imperfections the paper reports:
 
 * capture at ``rate_hz`` (30 Hz) with clock jitter on the capture times (clipped to 40 % of the
@@ -46,13 +47,23 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Protocol
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hrcsafe.config import (
+    Settings,
+    custom,
+    flag,
+    instance,
+    integer,
+    number,
+    numbers,
+    text,
+    windows,
+)
 from hrcsafe.errors import ConfigError, GeometryError
 from hrcsafe.geometry._kernels import line_of_sight_kernel, transform_rows_kernel
 from hrcsafe.geometry.transforms import RigidTransform
@@ -71,7 +82,6 @@ __all__ = [
     "CameraConfig",
     "CapsulesFn",
     "SimulatedCamera",
-    "SkeletonSource",
     "default_camera_pair",
     "look_at",
 ]
@@ -93,32 +103,27 @@ SECONDARY_NOISE_FACTOR = 3.0
 CapsulesFn = Callable[[float], tuple[FloatArray, FloatArray, FloatArray]]
 
 
-class SkeletonSource(Protocol):
-    """Anything that delivers skeleton frames: a simulated camera, a replay, a real driver."""
-
-    def poll(self, t: float) -> list[SkeletonFrame]:
-        """Frames that arrived since the previous poll and by time ``t`` [s], in arrival order."""
-        ...
-
-
 def _covariance(key: str, value: ArrayLike, n: int) -> FloatArray:
-    c = np.asarray(value, dtype=float)
+    try:
+        c = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(key, value, f"{n} variances or a finite ({n}, {n}) covariance") from None
     if c.shape == (n,):
         c = np.diag(c)
     if c.shape != (n, n) or not np.isfinite(c).all():
         raise ConfigError(key, value, f"{n} variances or a finite ({n}, {n}) covariance")
     if not np.allclose(c, c.T, rtol=0, atol=1e-15) or np.linalg.eigvalsh(c).min() < -1e-15:
         raise ConfigError(key, value, "a symmetric positive semi-definite covariance")
+    c.flags.writeable = False
     return c
 
 
-def _windows(key: str, value: Sequence[tuple[float, float]]) -> tuple[tuple[float, float], ...]:
-    out = []
-    for w in value:
-        if len(w) != 2 or not all(math.isfinite(x) for x in w) or not w[0] < w[1]:
-            raise ConfigError(key, value, "(t0, t1) pairs [s] with t0 < t1")
-        out.append((float(w[0]), float(w[1])))
-    return tuple(out)
+_COVARIANCE_BAD = {
+    "nan": (float("nan"), 1e-6, 1e-6),
+    "inf": (float("inf"), 1e-6, 1e-6),
+    "wrong_type": "diagonal",
+    "out_of_range": ((1.0, 2.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),  # not symmetric
+}
 
 
 def _in_windows(t: float, windows: tuple[tuple[float, float], ...]) -> tuple[float, float] | None:
@@ -128,8 +133,8 @@ def _in_windows(t: float, windows: tuple[tuple[float, float], ...]) -> tuple[flo
     return None
 
 
-@dataclass(frozen=True, eq=False)
-class CameraConfig:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class CameraConfig(Settings):
     """Settings of one simulated skeleton camera.
 
     Attributes
@@ -166,56 +171,43 @@ class CameraConfig:
         Seed (>= 0) of the camera's randomness.
     """
 
-    camera_id: str
-    pose: RigidTransform
-    rate_hz: float = 30.0
-    phase_s: float = 0.0
-    latency_s: float = 0.05
-    latency_jitter_s: float = 0.005
-    clock_jitter_s: float = 0.001
-    position_cov: FloatArray = field(default_factory=lambda: np.diag(PAPER_POSITION_VARIANCE))
-    quaternion_cov: FloatArray = field(default_factory=lambda: np.diag(PAPER_QUATERNION_VARIANCE))
-    calibration_error: RigidTransform = field(default_factory=RigidTransform.identity)
-    loss_windows: tuple[tuple[float, float], ...] = ()
-    stuck_windows: tuple[tuple[float, float], ...] = ()
-    outlier_probability: float = 0.0
-    outlier_jump_m: tuple[float, float] = (0.3, 1.0)
-    occlusion: bool = True
-    seed: int = 0
+    section = "camera"
 
-    def __post_init__(self) -> None:
-        if not self.camera_id:
-            raise ConfigError("camera.camera_id", self.camera_id, "a non-empty name")
-        key = f"camera[{self.camera_id}]"
-        if not isinstance(self.pose, RigidTransform):
-            raise ConfigError(f"{key}.pose", self.pose, "a RigidTransform (camera -> world)")
-        if not isinstance(self.calibration_error, RigidTransform):
-            raise ConfigError(
-                f"{key}.calibration_error", self.calibration_error, "a RigidTransform"
-            )
-        if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 1000):
-            raise ConfigError(f"{key}.rate_hz", self.rate_hz, "a rate in (0, 1000] Hz")
-        for name in ("phase_s", "latency_s", "latency_jitter_s", "clock_jitter_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(f"{key}.{name}", value, "a finite time >= 0 s")
-        object.__setattr__(
-            self, "position_cov", _covariance(f"{key}.position_cov", self.position_cov, 3)
-        )
-        object.__setattr__(
-            self, "quaternion_cov", _covariance(f"{key}.quaternion_cov", self.quaternion_cov, 4)
-        )
-        object.__setattr__(self, "loss_windows", _windows(f"{key}.loss_windows", self.loss_windows))
-        object.__setattr__(
-            self, "stuck_windows", _windows(f"{key}.stuck_windows", self.stuck_windows)
-        )
-        if not (0.0 <= self.outlier_probability <= 1.0):
-            raise ConfigError(f"{key}.outlier_probability", self.outlier_probability, "in [0, 1]")
+    camera_id: str = text()
+    pose: RigidTransform = instance(RigidTransform, doc="a RigidTransform (camera -> world)")
+    rate_hz: float = number(30.0, lo=0.0, hi=1000.0, lo_open=True, unit="Hz")
+    phase_s: float = number(0.0, lo=0.0, hi=10.0, unit="s")
+    latency_s: float = number(0.05, lo=0.0, hi=1.0, unit="s")
+    latency_jitter_s: float = number(0.005, lo=0.0, hi=0.5, unit="s")
+    clock_jitter_s: float = number(0.001, lo=0.0, hi=0.5, unit="s")
+    position_cov: FloatArray = custom(
+        None,
+        lambda key, v: _covariance(key, v, 3),
+        "3 variances [m^2] or a symmetric positive semi-definite (3, 3) covariance",
+        bad=_COVARIANCE_BAD,
+        factory=lambda: np.diag(PAPER_POSITION_VARIANCE),
+    )
+    quaternion_cov: FloatArray = custom(
+        None,
+        lambda key, v: _covariance(key, v, 4),
+        "4 variances or a symmetric positive semi-definite (4, 4) covariance",
+        bad=_COVARIANCE_BAD,
+        factory=lambda: np.diag(PAPER_QUATERNION_VARIANCE),
+    )
+    calibration_error: RigidTransform = instance(
+        RigidTransform, factory=RigidTransform.identity, doc="a RigidTransform"
+    )
+    loss_windows: tuple[tuple[float, float], ...] = windows()
+    stuck_windows: tuple[tuple[float, float], ...] = windows()
+    outlier_probability: float = number(0.0, lo=0.0, hi=1.0)
+    outlier_jump_m: tuple[float, ...] = numbers((0.3, 1.0), n=2, lo=0.0, hi=10.0, unit="m")
+    occlusion: bool = flag(True)
+    seed: int = integer(0, lo=0, hi=2**63 - 1)
+
+    def check(self) -> None:
         lo, hi = self.outlier_jump_m
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
-            raise ConfigError(f"{key}.outlier_jump_m", self.outlier_jump_m, "0 <= min <= max [m]")
-        if not (isinstance(self.seed, int) and self.seed >= 0):
-            raise ConfigError(f"{key}.seed", self.seed, "an integer >= 0")
+        if not lo <= hi:
+            raise ConfigError("camera.outlier_jump_m", self.outlier_jump_m, "min <= max [m]")
 
     @property
     def period_s(self) -> float:

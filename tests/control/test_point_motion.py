@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from hrcsafe.errors import GeometryError
-from hrcsafe.tracking.closest_point import point_motion
+from barrier_reference import point_motion
 
 
 def _rz(a: float) -> np.ndarray:
@@ -97,11 +95,3 @@ def test_is_vectorised_and_broadcasts() -> None:
     v0, a0 = point_motion(x_a, x_a, v_a, a_a, omega, omega)
     np.testing.assert_array_equal(v0, v_a)
     np.testing.assert_array_equal(a0, a_a)
-
-
-def test_rejects_bad_shapes() -> None:
-    z3 = np.zeros(3)
-    with pytest.raises(GeometryError, match="omega must have shape"):
-        point_motion(z3, z3, z3, z3, np.zeros(4), z3)
-    with pytest.raises(GeometryError, match="do not broadcast"):
-        point_motion(np.zeros((4, 3)), np.zeros((5, 3)), z3, z3, z3, z3)

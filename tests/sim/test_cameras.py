@@ -1,4 +1,4 @@
-"""Simulated skeleton cameras (hrcsafe.tracking.cameras)."""
+"""Simulated skeleton cameras (hrcsafe.sim.cameras)."""
 
 from __future__ import annotations
 
@@ -15,17 +15,17 @@ from hrcsafe.geometry.transforms import RigidTransform, quat_conjugate, quat_mul
 from hrcsafe.human.scripted import ScriptedReach, StandingHuman
 from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.human.state import HumanState
-from hrcsafe.tracking.cameras import (
+from hrcsafe.sim.cameras import (
     DRAW_BLOCK,
     PAPER_POSITION_VARIANCE,
     PAPER_QUATERNION_VARIANCE,
     CameraConfig,
     SimulatedCamera,
-    SkeletonSource,
     default_camera_pair,
     look_at,
 )
 from hrcsafe.tracking.frames import SkeletonFrame, validate_frame
+from hrcsafe.tracking.sources import SkeletonSource
 
 SK = default_skeleton()
 J = SK.joint_index
@@ -242,15 +242,15 @@ def test_default_camera_pair_sees_the_default_reach() -> None:
 def test_bad_configuration_raises() -> None:
     pose = RigidTransform.identity()
     with pytest.raises(ConfigError, match="rate_hz"):
-        CameraConfig("c", pose, rate_hz=0.0)
+        CameraConfig(camera_id="c", pose=pose, rate_hz=0.0)
     with pytest.raises(ConfigError, match="position_cov"):
-        CameraConfig("c", pose, position_cov=np.array([1.0, -1.0, 1.0]))
+        CameraConfig(camera_id="c", pose=pose, position_cov=np.array([1.0, -1.0, 1.0]))
     with pytest.raises(ConfigError, match="loss_windows"):
-        CameraConfig("c", pose, loss_windows=((2.0, 1.0),))
+        CameraConfig(camera_id="c", pose=pose, loss_windows=((2.0, 1.0),))
     with pytest.raises(ConfigError, match="outlier_probability"):
-        CameraConfig("c", pose, outlier_probability=1.5)
+        CameraConfig(camera_id="c", pose=pose, outlier_probability=1.5)
     with pytest.raises(ConfigError, match="seed"):
-        CameraConfig("c", pose, seed=-1)
+        CameraConfig(camera_id="c", pose=pose, seed=-1)
 
 
 def _visible_reference(cam: SimulatedCamera, state: HumanState, t: float) -> np.ndarray:

@@ -1,0 +1,69 @@
+"""The controllers a cell can run, by name: the barrier filter and the industry baselines.
+
+``cbf``
+    The barrier safety filter (:class:`~hrcsafe.runtime.filter.SafetyFilter` with the barrier
+    of the settings).
+``ssm``
+    ISO/TS 15066 speed and separation monitoring: the same QP without barrier rows, its speed
+    scaled by :class:`~hrcsafe.control.baselines.SpeedSeparationMonitor`.
+``zones``
+    The green/yellow/red zones of Fig. 1 (:class:`~hrcsafe.control.baselines.SafetyZones`).
+``none``
+    The nominal controller alone (the same QP without barrier rows): no safety function.
+"""
+
+from __future__ import annotations
+
+from hrcsafe.control.barriers import barrier_from_settings
+from hrcsafe.control.baselines import (
+    SafetyZones,
+    SpeedScaling,
+    SpeedSeparationMonitor,
+    SsmSettings,
+    ZoneSettings,
+)
+from hrcsafe.errors import ConfigError
+from hrcsafe.human.skeleton import Skeleton
+from hrcsafe.robot.model import RobotModel
+from hrcsafe.runtime.filter import SafetyFilter
+from hrcsafe.settings import ControllerSettings
+
+CONTROLLERS = ("cbf", "ssm", "zones", "none")
+
+
+def build_controller(
+    name: str,
+    robot: RobotModel,
+    skeleton: Skeleton,
+    settings: ControllerSettings,
+    *,
+    path_speed: float,
+    ssm: SsmSettings | None = None,
+    zones: ZoneSettings | None = None,
+) -> tuple[SafetyFilter, SpeedScaling | None]:
+    """The safety filter and the speed-scaling function (if any) of controller ``name``.
+
+    Parameters
+    ----------
+    name : {"cbf", "ssm", "zones", "none"}
+        The controller (module docstring).
+    robot, skeleton, settings
+        The arm, the human model and the controller settings.
+    path_speed : float
+        The nominal motion's speed [m/s] at full scale (for ``ssm`` and ``zones``).
+    ssm, zones : SsmSettings, ZoneSettings, optional
+        The baselines' settings (defaults when not given).
+    """
+    if name == "cbf":
+        barrier = barrier_from_settings(robot, skeleton, settings)
+        return SafetyFilter(robot, settings, [barrier]), None
+    if name == "none":
+        return SafetyFilter(robot, settings), None
+    if name == "ssm":
+        law = SpeedSeparationMonitor(robot, skeleton, ssm or SsmSettings(), path_speed)
+        return SafetyFilter(robot, settings), law
+    if name == "zones":
+        return SafetyFilter(robot, settings), SafetyZones(
+            robot, skeleton, zones or ZoneSettings(), path_speed
+        )
+    raise ConfigError("controller", name, f"one of {', '.join(CONTROLLERS)}")
