@@ -15,7 +15,7 @@ from hrcsafe.experiments.puma260 import (
     dh_transform,
 )
 from hrcsafe.geometry.transforms import RigidTransform
-from hrcsafe.human.motion import frame_rates
+from hrcsafe.human.bone_frames import frame_rates
 
 BASE = RigidTransform.from_rpy_xyz((0.3, -0.2, 1.1), (0.5, -0.4, 0.9))
 

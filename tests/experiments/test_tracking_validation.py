@@ -19,7 +19,7 @@ from hrcsafe.experiments.tracking_validation import (
     validate_tracking,
 )
 from hrcsafe.geometry.transforms import quat_conjugate, quat_multiply, quat_to_matrix
-from hrcsafe.human.motion import bone_frames
+from hrcsafe.human.bone_frames import bone_frames
 from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.tracking.frames import SkeletonFrame
 

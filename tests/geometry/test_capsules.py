@@ -1,15 +1,22 @@
-"""Tests of hrcsafe.geometry.capsules: segment and capsule distances, occlusion."""
+"""Tests of hrcsafe.geometry.capsules: segment and capsule distances, occlusion.
+
+The functions (compiled kernels) and their NumPy reference forms (capsule_reference.py) are
+both checked against independent references (dense sampling, golden-section search, exact
+values of degenerate cases), and against each other.
+"""
 
 from __future__ import annotations
 
 import warnings
 
+import capsule_reference as R
 import numpy as np
 import pytest
 
 from hrcsafe.errors import GeometryError
 from hrcsafe.geometry._kernels import line_of_sight_kernel
 from hrcsafe.geometry.capsules import (
+    SegmentPair,
     capsule_pair_distances,
     closest_point_on_segment,
     closest_points_segment_segment,
@@ -62,6 +69,16 @@ def _golden_reference(p0, p1, q0, q1, iters: int = 200) -> np.ndarray:
     return cand.min(axis=0)
 
 
+def _reference_pair(p0, p1, q0, q1) -> SegmentPair:
+    """The NumPy reference form of closest_points_segment_segment."""
+    return SegmentPair(*R.closest_points_segment_segment(p0, p1, q0, q1))
+
+
+def _same_pair(a: SegmentPair, b: SegmentPair, atol: float) -> None:
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(x, y, rtol=0, atol=atol)
+
+
 def _check_pair_result(res, p0, p1, q0, q1, ref, atol):
     """Closest points lie on their segments, achieve the distance, and it equals ref."""
     s, t = np.asarray(res.s), np.asarray(res.t)
@@ -91,7 +108,11 @@ def test_random_segments_match_dense_sampling_and_golden_search() -> None:
     # ... and a grid point lies within h/2 (in s and t) of the minimiser: Lipschitz bound
     lip = 0.5 / (n - 1) * (np.linalg.norm(p1 - p0, axis=1) + np.linalg.norm(q1 - q0, axis=1))
     assert np.all(brute - res.distance <= lip)
-    _check_pair_result(res, p0, p1, q0, q1, _golden_reference(p0, p1, q0, q1), atol=1e-9)
+    golden = _golden_reference(p0, p1, q0, q1)
+    _check_pair_result(res, p0, p1, q0, q1, golden, atol=1e-9)
+    numpy_form = _reference_pair(p0, p1, q0, q1)
+    _check_pair_result(numpy_form, p0, p1, q0, q1, golden, atol=1e-9)
+    _same_pair(res, numpy_form, atol=1e-9)
 
 
 def _adversarial_cases() -> dict[str, tuple[list[list[float]], float]]:
@@ -135,9 +156,12 @@ def test_adversarial_cases_exact(name: str) -> None:
         warnings.simplefilter("error")  # no 0/0 or overflow anywhere in the degenerate cases
         res = closest_points_segment_segment(p0, p1, q0, q1)
         swapped = closest_points_segment_segment(q0, q1, p0, p1)
+        numpy_form = _reference_pair(p0, p1, q0, q1)
     ref = _golden_reference(p0, p1, q0, q1) if expected is None else np.array([expected])
     _check_pair_result(res, p0, p1, q0, q1, ref, atol=1e-12)
     _check_pair_result(swapped, q0, q1, p0, p1, ref, atol=1e-12)
+    _check_pair_result(numpy_form, p0, p1, q0, q1, ref, atol=1e-12)
+    _same_pair(res, numpy_form, atol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -153,6 +177,8 @@ def test_adversarial_cases_exact(name: str) -> None:
 def test_degenerate_parameters_are_exact(p0, p1, q0, q1, s, t) -> None:
     res = closest_points_segment_segment(p0, p1, q0, q1)
     np.testing.assert_allclose([float(res.s), float(res.t)], [s, t], rtol=0, atol=1e-15)
+    ref = _reference_pair(p0, p1, q0, q1)
+    np.testing.assert_allclose([float(ref.s), float(ref.t)], [s, t], rtol=0, atol=1e-15)
 
 
 def test_symmetry_and_batched_degenerate_mix() -> None:
@@ -169,9 +195,14 @@ def test_symmetry_and_batched_degenerate_mix() -> None:
         a = closest_points_segment_segment(p0, p1, q0, q1)
         b = closest_points_segment_segment(q0, q1, p0, p1)
     np.testing.assert_allclose(a.distance, b.distance, rtol=0, atol=1e-12)
-    _check_pair_result(a, p0, p1, q0, q1, _golden_reference(p0, p1, q0, q1), atol=1e-9)
+    golden = _golden_reference(p0, p1, q0, q1)
+    _check_pair_result(a, p0, p1, q0, q1, golden, atol=1e-9)
     brute = _brute_force(p0, p1, q0, q1, 101)
     assert np.all(a.distance <= brute + 1e-12)
+    with np.errstate(all="raise"):
+        numpy_form = _reference_pair(p0, p1, q0, q1)
+    _check_pair_result(numpy_form, p0, p1, q0, q1, golden, atol=1e-9)
+    _same_pair(a, numpy_form, atol=1e-9)
 
 
 def test_broadcasting_over_leading_dims() -> None:
@@ -212,6 +243,8 @@ def test_closest_point_on_segment() -> None:
     x, a, b = (rng.normal(size=(200, 3)) for _ in range(3))
     res = closest_point_on_segment(x, a, b)
     np.testing.assert_allclose(res.distance, _point_segment_ref(x, a, b), rtol=0, atol=1e-12)
+    for got, want in zip(res, R.closest_point_on_segment(x, a, b), strict=True):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     np.testing.assert_allclose(res.point, a + res.t[:, None] * (b - a), rtol=0, atol=1e-12)
     assert np.all((res.t >= 0) & (res.t <= 1))
     # dense sampling: no segment point is closer
@@ -285,6 +318,9 @@ def test_capsule_pairs_match_loop_over_pairs() -> None:
     Q0, Q1 = np.tile(ha, (6, 1)), np.tile(hb, (6, 1))
     ref = _golden_reference(P0, P1, Q0, Q1).reshape(6, 12) - rr[:, None] - hr[None, :]
     np.testing.assert_allclose(res.distance, ref, rtol=0, atol=1e-9)
+    # ... and against the NumPy reference form, normals included
+    for got, want in zip(res, R.capsule_pairs(ra, rb, rr, ha, hb, hr), strict=True):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
 
 
 def test_capsule_pairs_penetration_and_normal_fallbacks() -> None:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hrcsafe.errors import ConfigError, GeometryError
+from hrcsafe.human.bone_frames import bone_frames
 from hrcsafe.human.bones import BoneReference, bone_lengths, correct_bones
-from hrcsafe.human.motion import bone_frames
 from hrcsafe.human.scripted import StandingHuman
 from hrcsafe.human.skeleton import default_skeleton
 

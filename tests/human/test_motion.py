@@ -1,4 +1,4 @@
-"""Bone frames, swing rates and SampledMotion (hrcsafe.human.motion)."""
+"""Bone frames and swing rates (hrcsafe.human.bone_frames), SampledMotion (hrcsafe.human.motion)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,7 @@ import pytest
 
 from hrcsafe.errors import ConfigError, GeometryError
 from hrcsafe.geometry.transforms import quat_exp, quat_rotate, quat_to_matrix
-from hrcsafe.human.motion import (
-    JointPositions,
-    SampledMotion,
+from hrcsafe.human.bone_frames import (
     bone_frames,
     bone_orientations,
     bone_swing_rates,
@@ -17,6 +15,7 @@ from hrcsafe.human.motion import (
     joint_state_valid,
     state_from_kinematics,
 )
+from hrcsafe.human.motion import JointPositions, SampledMotion
 from hrcsafe.human.scripted import StandingHuman
 from hrcsafe.human.skeleton import default_skeleton
 

@@ -3,7 +3,8 @@ replaced, bit for bit.
 
 The reference functions below (``_body_axes``, ``_perp_unit``, ``_Pose``, ``_pose``, ``_quat``,
 ``_root_rates`` and ``SampledMotion._evaluate``) are the code of ``hrcsafe.human.motion`` before
-the port, verbatim: flattened lists of Python floats, bone by bone.  The kernels must give the
+the port (whose bone frames are now ``hrcsafe.human.bone_frames``), verbatim: flattened lists of
+Python floats, bone by bone.  The kernels must give the
 same bits (same formulas, same order of operations, same branches), so the comparisons look at
 the float64 bit patterns, NaN and signed zeros included.
 """
@@ -17,17 +18,17 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from hrcsafe.human import motion as M
-from hrcsafe.human.motion import (
+from hrcsafe.human import bone_frames as M
+from hrcsafe.human.bone_frames import (
     MIN_BONE_LENGTH,
     PLANE_FALLBACK_WEIGHT,
     BoolArray,
     FloatArray,
     IntArray,
-    SampledMotion,
     _Step,
     _Tree,
 )
+from hrcsafe.human.motion import SampledMotion
 from hrcsafe.human.scripted import StandingHuman
 from hrcsafe.human.skeleton import default_skeleton
 

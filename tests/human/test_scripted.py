@@ -9,13 +9,9 @@ import pytest
 
 from hrcsafe.errors import ConfigError
 from hrcsafe.geometry.transforms import quat_to_matrix
+from hrcsafe.human.bone_frames import bone_orientations, frame_rates, state_from_kinematics
 from hrcsafe.human.bones import bone_lengths
-from hrcsafe.human.motion import (
-    JointPositions,
-    bone_orientations,
-    frame_rates,
-    state_from_kinematics,
-)
+from hrcsafe.human.motion import JointPositions
 from hrcsafe.human.scripted import (
     MIN_JERK_PEAK,
     BodyDimensions,

@@ -17,10 +17,11 @@ from hrcsafe.geometry.transforms import (
     quat_multiply,
 )
 from hrcsafe.human.skeleton import default_skeleton
-from hrcsafe.tracking.bank import FrameStatus, TrackerBank
+from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import PAPER_LKF_R
 from hrcsafe.tracking.qekf import PAPER_EKF_R
+from hrcsafe.tracking.results import FrameStatus
 from hrcsafe.tracking.settings import FusionCamera, FusionSettings, GateSettings
 
 SKELETON = default_skeleton()

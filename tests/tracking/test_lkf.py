@@ -1,15 +1,26 @@
-"""Joint-position LKFs: model matrices, Joseph update, tracking accuracy and NEES consistency."""
+"""Joint-position LKFs (the NumPy reference forms of ``filter_reference``): model matrices, Joseph
+update, tracking accuracy and NEES consistency."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from filter_reference import (
+    LinearKalmanBank,
+    inv_batch,
+    joseph_update,
+    lkf_extrapolate,
+    lkf_initialise,
+    lkf_innovation,
+    lkf_predict,
+    lkf_process_noise,
+    transition_matrix,
+)
 from scipy.integrate import quad_vec
 from scipy.stats import chi2
 
 from hrcsafe.errors import ConfigError
-from hrcsafe.tracking import lkf
-from hrcsafe.tracking.lkf import PAPER_LKF_Q, PAPER_LKF_R, LinearKalmanBank, LkfSettings
+from hrcsafe.tracking.lkf import PAPER_LKF_Q, PAPER_LKF_R, LkfSettings
 
 R_PAPER = np.diag(PAPER_LKF_R)
 WHITE_JERK = LkfSettings(model="white_jerk", jerk_psd=2.5)
@@ -17,14 +28,14 @@ WHITE_JERK = LkfSettings(model="white_jerk", jerk_psd=2.5)
 
 def test_transition_and_scaled_noise_reproduce_the_paper_at_its_period() -> None:
     dt = np.array([0.0, 0.04, 0.02])
-    F = lkf.transition_matrix(dt)
+    F = transition_matrix(dt)
     np.testing.assert_array_equal(F[0], np.eye(9))
     I3 = np.eye(3)
     expected = np.block(
         [[I3, 0.04 * I3, 0.0008 * I3], [0 * I3, I3, 0.04 * I3], [0 * I3, 0 * I3, I3]]
     )
     np.testing.assert_allclose(F[1], expected, rtol=0, atol=1e-15)
-    Q = lkf.process_noise(dt, LkfSettings())
+    Q = lkf_process_noise(dt, LkfSettings())
     np.testing.assert_array_equal(Q[0], np.zeros((9, 9)))
     np.testing.assert_allclose(Q[1], np.diag(np.repeat(PAPER_LKF_Q, 3)), rtol=1e-12)
     # the variance injected per second does not depend on the step
@@ -34,10 +45,10 @@ def test_transition_and_scaled_noise_reproduce_the_paper_at_its_period() -> None
 def test_white_jerk_noise_is_the_exact_discretisation() -> None:
     s = LkfSettings(model="white_jerk", jerk_psd=2.5)
     dt = 0.037
-    Q = lkf.process_noise(np.array([dt]), s)[0]
+    Q = lkf_process_noise(np.array([dt]), s)[0]
 
     def integrand(tau: float) -> np.ndarray:
-        phi = lkf.transition_matrix(np.array([tau]))[0]
+        phi = transition_matrix(np.array([tau]))[0]
         g = np.zeros((9, 3))
         g[6:9] = np.eye(3)
         return phi @ g @ (s.jerk_psd * np.eye(3)) @ g.T @ phi.T
@@ -46,7 +57,7 @@ def test_white_jerk_noise_is_the_exact_discretisation() -> None:
     np.testing.assert_allclose(Q, Q_num, rtol=1e-9, atol=1e-18)
     assert np.all(np.linalg.eigvalsh(Q) > 0)
     # default spectral density matches the paper's acceleration variance at 0.04 s
-    Q_ref = lkf.process_noise(np.array([0.04]), LkfSettings(model="white_jerk"))[0]
+    Q_ref = lkf_process_noise(np.array([0.04]), LkfSettings(model="white_jerk"))[0]
     assert Q_ref[6, 6] == pytest.approx(PAPER_LKF_Q[2], rel=1e-12)
 
 
@@ -61,10 +72,10 @@ def test_batched_predict_equals_one_filter_at_a_time() -> None:
     for model in ("scaled", "white_jerk"):
         s = LkfSettings(model=model)
         xb, Pb = x.copy(), P.copy()
-        lkf.predict(xb, Pb, dt, s)
+        lkf_predict(xb, Pb, dt, s)
         for i in range(b):
-            F = lkf.transition_matrix(dt[i : i + 1])[0]
-            Q = lkf.process_noise(dt[i : i + 1], s)[0]
+            F = transition_matrix(dt[i : i + 1])[0]
+            Q = lkf_process_noise(dt[i : i + 1], s)[0]
             np.testing.assert_allclose(xb[i], F @ x[i], rtol=1e-13, atol=1e-13)
             np.testing.assert_allclose(Pb[i], F @ P[i] @ F.T + Q, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(xb[2], x[2])
@@ -76,9 +87,9 @@ def test_extrapolate_is_the_mean_prediction_and_does_not_modify() -> None:
     x = rng.normal(size=(4, 9))
     x0 = x.copy()
     dt = np.array([0.0, 0.1, -0.05, 1.0])
-    out = lkf.extrapolate(x, dt)
+    out = lkf_extrapolate(x, dt)
     np.testing.assert_array_equal(x, x0)
-    F = lkf.transition_matrix(dt)
+    F = transition_matrix(dt)
     np.testing.assert_allclose(out, np.einsum("bij,bj->bi", F, x), rtol=1e-14, atol=1e-14)
 
 
@@ -90,11 +101,11 @@ def test_joseph_update_is_the_kalman_update_and_respects_the_mask() -> None:
     P = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(9)
     z = rng.normal(size=(b, 3))
     R = np.diag([0.3, 0.2, 0.1])
-    r, S = lkf.innovation(x, P, z, R)
-    S_inv = lkf.inv_batch(S)
+    r, S = lkf_innovation(x, P, z, R)
+    S_inv = inv_batch(S)
     mask = np.array([True, False, True, True, False])
     x1, P1 = x.copy(), P.copy()
-    lkf.joseph_update(x1, P1, r, S_inv, R, mask)
+    joseph_update(x1, P1, r, S_inv, R, mask)
     H = np.hstack([np.eye(3), np.zeros((3, 6))])
     for i in range(b):
         if not mask[i]:
@@ -187,9 +198,9 @@ def _run_mc(
         if k:
             dt = rng.uniform(0.02, 0.05)
             d = np.full(runs, dt)
-            Q = lkf.process_noise(d[:1], truth_settings)[0]
+            Q = lkf_process_noise(d[:1], truth_settings)[0]
             w = rng.normal(size=(runs, 9)) @ np.linalg.cholesky(Q).T
-            x = np.einsum("ij,bj->bi", lkf.transition_matrix(d[:1])[0], x) + w
+            x = np.einsum("ij,bj->bi", transition_matrix(d[:1])[0], x) + w
             bank.predict(d)
         z = x[:, 0:3] + rng.normal(size=(runs, 3)) @ Lr.T
         d2 = bank.update(z, R)
@@ -223,7 +234,7 @@ def test_initialise_sets_the_measured_position_and_large_covariance() -> None:
     P = np.tile(np.eye(9), (3, 1, 1))
     z = np.arange(9.0).reshape(3, 3)
     s = LkfSettings(init_velocity_std=2.0, init_acceleration_std=4.0)
-    lkf.initialise(x, P, z, R_PAPER, np.array([False, True, False]), s)
+    lkf_initialise(x, P, z, R_PAPER, np.array([False, True, False]), s)
     np.testing.assert_array_equal(x[1], [3, 4, 5, 0, 0, 0, 0, 0, 0])
     np.testing.assert_array_equal(x[0], np.ones(9))
     np.testing.assert_allclose(np.diag(P[1]), [*PAPER_LKF_R, 4, 4, 4, 16, 16, 16])

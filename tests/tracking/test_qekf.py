@@ -1,14 +1,27 @@
-"""Bone-orientation quaternion EKFs: process model, analytic Jacobian, tracking, sign handling."""
+"""Bone-orientation quaternion EKFs (the NumPy reference forms of ``filter_reference``): process
+model, analytic Jacobian, tracking, sign handling."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from filter_reference import (
+    QuaternionEkfBank,
+    ekf_initialise,
+    ekf_innovation,
+    ekf_predict,
+    ekf_update,
+    inv_batch,
+    make_continuous,
+    process_jacobian,
+    process_model,
+    right_matrix,
+    rotation_angle,
+)
 
 from hrcsafe.errors import ConfigError
 from hrcsafe.geometry.transforms import quat_conjugate, quat_exp, quat_log, quat_multiply
-from hrcsafe.tracking import lkf, qekf
-from hrcsafe.tracking.qekf import PAPER_EKF_R, EkfSettings, QuaternionEkfBank
+from hrcsafe.tracking.qekf import PAPER_EKF_R, EkfSettings, left_matrix
 
 R_PAPER = np.diag(PAPER_EKF_R)
 
@@ -26,15 +39,15 @@ def test_multiplication_matrices_match_the_hamilton_product() -> None:
     rng = np.random.default_rng(10)
     p, q = rng.normal(size=(7, 4)), rng.normal(size=(7, 4))
     pq = quat_multiply(p, q)
-    np.testing.assert_allclose(np.einsum("bij,bj->bi", qekf.left_matrix(p), q), pq, atol=1e-15)
-    np.testing.assert_allclose(np.einsum("bij,bj->bi", qekf.right_matrix(q), p), pq, atol=1e-15)
+    np.testing.assert_allclose(np.einsum("bij,bj->bi", left_matrix(p), q), pq, atol=1e-15)
+    np.testing.assert_allclose(np.einsum("bij,bj->bi", right_matrix(q), p), pq, atol=1e-15)
 
 
 def test_process_model_is_the_exponential_map_with_world_frame_omega() -> None:
     rng = np.random.default_rng(11)
     x = _random_states(rng, 8, 2.0)
     dt = rng.uniform(0.0, 0.3, 8)
-    fx = qekf.process_model(x, dt)
+    fx = process_model(x, dt)
     d = dt[:, None]
     phi = d * x[:, 4:7] + 0.5 * d * d * x[:, 7:10]
     np.testing.assert_allclose(fx[:, 0:4], quat_multiply(quat_exp(phi), x[:, 0:4]), atol=1e-14)
@@ -44,7 +57,7 @@ def test_process_model_is_the_exponential_map_with_world_frame_omega() -> None:
     # constant omega: q(t) = exp(omega t) ⊗ q0, so dq/dt = 0.5 [0, omega] ⊗ q (world frame)
     x[:, 7:10] = 0.0
     h = 1e-6
-    qdot = (qekf.process_model(x, np.full(8, h)) - qekf.process_model(x, np.full(8, -h)))[:, :4]
+    qdot = (process_model(x, np.full(8, h)) - process_model(x, np.full(8, -h)))[:, :4]
     omega_q = np.concatenate([np.zeros((8, 1)), x[:, 4:7]], axis=1)
     np.testing.assert_allclose(qdot / (2 * h), 0.5 * quat_multiply(omega_q, x[:, :4]), atol=1e-8)
 
@@ -60,13 +73,13 @@ def test_process_jacobian_matches_finite_differences(w_scale: float, dt_max: flo
     x = _random_states(rng, n, w_scale)
     dt = rng.uniform(0.0, dt_max, n)
     dt[0] = 0.0
-    F = qekf.process_jacobian(x, dt)
+    F = process_jacobian(x, dt)
     h = 1e-6
     F_num = np.empty_like(F)
     for k in range(10):
         e = np.zeros(10)
         e[k] = h
-        F_num[:, :, k] = (qekf.process_model(x + e, dt) - qekf.process_model(x - e, dt)) / (2 * h)
+        F_num[:, :, k] = (process_model(x + e, dt) - process_model(x - e, dt)) / (2 * h)
     np.testing.assert_allclose(F, F_num, rtol=0, atol=1e-8)
     np.testing.assert_array_equal(F[0], np.eye(10))
 
@@ -135,7 +148,7 @@ def test_measurement_sign_flips_do_not_change_the_estimate() -> None:
         np.testing.assert_allclose(b.x[:, 4:], a.x[:, 4:], atol=1e-10)
     # without the sign handling a flipped measurement would be a 2-unit innovation
     x = a.x.copy()
-    r, _ = qekf.innovation(x, a.P, -x[:, 0:4], R_PAPER)
+    r, _ = ekf_innovation(x, a.P, -x[:, 0:4], R_PAPER)
     np.testing.assert_allclose(r, 0.0, atol=1e-15)
 
 
@@ -147,8 +160,8 @@ def test_rotation_angle_of_the_innovation() -> None:
     axes = rng.normal(size=(6, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     z = -quat_multiply(quat_exp(angles[:, None] * axes), q)  # sign flipped on purpose
-    r = qekf.make_continuous(z, q) - q
-    np.testing.assert_allclose(qekf.rotation_angle(r), angles, atol=1e-7)
+    r = make_continuous(z, q) - q
+    np.testing.assert_allclose(rotation_angle(r), angles, atol=1e-7)
 
 
 def test_update_respects_the_mask_and_initialise_sets_state() -> None:
@@ -158,14 +171,14 @@ def test_update_respects_the_mask_and_initialise_sets_state() -> None:
     z = _random_states(rng, 4, 0.0)[:, 0:4]
     mask = np.array([True, False, True, False])
     x1, P1 = x.copy(), P.copy()
-    r, S = qekf.innovation(x1, P1, z, R_PAPER)
-    qekf.update(x1, P1, r, lkf.inv_batch(S), R_PAPER, mask)
+    r, S = ekf_innovation(x1, P1, z, R_PAPER)
+    ekf_update(x1, P1, r, inv_batch(S), R_PAPER, mask)
     np.testing.assert_allclose(x1[~mask], x[~mask], atol=1e-15)
     np.testing.assert_array_equal(P1[~mask], P[~mask])
     assert np.all(np.abs(x1[mask] - x[mask]).max(axis=1) > 1e-3)
     np.testing.assert_allclose(np.linalg.norm(x1[:, :4], axis=1), 1.0, atol=1e-14)
     s = EkfSettings(init_omega_std=2.0, init_alpha_std=3.0)
-    qekf.initialise(x1, P1, 2.0 * z, R_PAPER, ~mask, s)
+    ekf_initialise(x1, P1, 2.0 * z, R_PAPER, ~mask, s)
     np.testing.assert_allclose(x1[~mask, :4], z[~mask], atol=1e-15)
     np.testing.assert_array_equal(x1[~mask, 4:], 0.0)
     np.testing.assert_allclose(np.diag(P1[1]), [*PAPER_EKF_R, 4, 4, 4, 9, 9, 9])
@@ -175,7 +188,7 @@ def test_scaled_process_noise_reproduces_the_paper_at_its_period() -> None:
     x = np.zeros((1, 10))
     x[0, 0] = 1.0
     P = np.zeros((1, 10, 10))
-    qekf.predict(x, P, np.array([0.04]), EkfSettings())
+    ekf_predict(x, P, np.array([0.04]), EkfSettings())
     np.testing.assert_allclose(P[0], np.diag([1e-5] * 4 + [1e-4] * 3 + [1e-2] * 3), rtol=1e-12)
 
 

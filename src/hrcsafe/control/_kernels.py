@@ -17,7 +17,7 @@ from typing import NamedTuple
 from numba import boolean, float64, int64, types, void
 
 from hrcsafe._jit import helper, kernel
-from hrcsafe.geometry._kernels import ZERO_LENGTH_SQ, clip01, segment_params
+from hrcsafe.geometry._kernels import closest_on_segment, closest_points
 
 _R1 = types.Array(float64, 1, "A", readonly=True)
 _R2 = types.Array(float64, 2, "A", readonly=True)
@@ -107,17 +107,13 @@ def _closest_human_capsule(
         d2y = positions[jb, 1] - q0y
         d2z = positions[jb, 2] - q0z
         if closest:
-            s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
-            cx, cy, cz = s * d1x + p0x, s * d1y + p0y, s * d1z + p0z
+            _, _, cx, cy, cz, hx, hy, hz = closest_points(
+                p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z
+            )
         else:
             # the point of the human axis closest to the link's midpoint
-            wx, wy, wz = mx - q0x, my - q0y, mz - q0z
-            t = clip01(
-                (wx * d2x + wy * d2y + wz * d2z)
-                / (d2x * d2x + d2y * d2y + d2z * d2z + ZERO_LENGTH_SQ)
-            )
+            _, hx, hy, hz = closest_on_segment(mx, my, mz, q0x, q0y, q0z, d2x, d2y, d2z)
             cx, cy, cz = mx, my, mz
-        hx, hy, hz = t * d2x + q0x, t * d2y + q0y, t * d2z + q0z
         ex, ey, ez = cx - hx, cy - hy, cz - hz
         axis = math.sqrt(ex * ex + ey * ey + ez * ez)
         if closest:

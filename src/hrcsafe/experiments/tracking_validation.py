@@ -25,11 +25,11 @@ of a person in a T-pose; when the robot moves it is the person's right arm.  Her
   orientation of each right-arm bone is a frame rigidly attached to the PUMA link that carries it
   (upper arm ``r_shoulder -> r_elbow``: link 2; forearm ``r_elbow -> r_wrist``: link 3; hand
   ``r_wrist -> r_hand``: link 6, rigid with link 3 as the wrist is still), equal to the
-  package's bone frame (:func:`~hrcsafe.human.motion.bone_frames`) in the stretched pose.  Its
+  package's bone frame (:func:`~hrcsafe.human.bone_frames.bone_frames`) in the stretched pose.  Its
   angular velocity and acceleration are therefore the link's *full* ones, twist about the bone
   included, and the EKF, which differentiates the quaternions the cameras report, estimates the
   same quantity: the comparison is of full 3-D vectors, with no projection.  (The package's
-  position-based motions carry swing rates only; see :mod:`hrcsafe.human.motion`.)  The paper's
+  position-based motions carry swing rates only; see :mod:`hrcsafe.human.bone_frames`.)  The paper's
   "elbow orientation = the third link" is the bone ending at ``r_wrist``: the elbow's bone is
   the forearm, and its rates are reported at joint ``r_wrist`` of the filter bank.
 * **Cameras**: two :class:`~hrcsafe.sim.cameras.SimulatedCamera` at 30 Hz, asynchronous, with
@@ -121,7 +121,7 @@ from hrcsafe.geometry.transforms import (
     quat_conjugate,
     quat_multiply,
 )
-from hrcsafe.human.motion import bone_frames, bone_orientations
+from hrcsafe.human.bone_frames import bone_frames, bone_orientations
 from hrcsafe.human.scripted import BodyDimensions, StandingHuman, min_jerk
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState

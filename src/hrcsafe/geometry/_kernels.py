@@ -1,10 +1,18 @@
-"""Compiled (numba) kernels behind :mod:`hrcsafe.geometry.capsules`.
+"""Compiled (numba) kernels behind :mod:`hrcsafe.geometry.capsules`: the implementation of its
+formulas.
 
-The vectorised NumPy versions of these computations cost tens of microseconds for a few dozen
-capsule pairs, almost all of it interpreter and NumPy call overhead; the loops below do the same
-arithmetic in a fraction of a microsecond per pair.  They are the exact formulas of
-:func:`hrcsafe.geometry.capsules._solve_st` and ``_fallback_normals`` (Ericson 5.1.9, branch
-free), written per pair; results agree with the NumPy versions to rounding.
+The closest points of two segments (Ericson, *Real-Time Collision Detection*, 2005, 5.1.9, in a
+branch-free form: :func:`segment_params`) and of a point and a segment
+(:func:`closest_on_segment`) are written once, as scalar helpers inlined into every kernel that
+needs them: the elementwise kernels behind the broadcasting functions
+(:func:`segment_pairs_kernel`, :func:`point_segment_kernel`), the all-pairs capsule kernels of
+the control cycle (:func:`capsule_pairs_kernel`, :func:`min_pair_distance`) and the occlusion
+tests (:func:`segments_hit_kernel`, :func:`line_of_sight_kernel`); the barrier kernels of
+:mod:`hrcsafe.control._kernels` import :func:`segment_params` and :func:`clip01`.  The NumPy
+reference forms of the same formulas live in the tests (``tests/geometry/capsule_reference.py``);
+the kernels agree with them to rounding.  A vectorised NumPy form costs tens of microseconds for
+a few dozen capsule pairs, almost all of it interpreter and NumPy call overhead; the loops below
+do the same arithmetic in a fraction of a microsecond per pair.
 
 Every kernel is compiled once for the argument types in its signature (float64 arrays of any
 layout) and cached on disk (``cache=True``), so that importing the package does not recompile
@@ -36,6 +44,7 @@ COINCIDENT_DISTANCE = 1e-12
 _R1 = types.Array(float64, 1, "A", readonly=True)
 _R2 = types.Array(float64, 2, "A", readonly=True)
 _RB1 = types.Array(boolean, 1, "A", readonly=True)
+_F1 = float64[:]
 _F2 = float64[:, :]
 _F3 = float64[:, :, :]
 _B2 = boolean[:, :]
@@ -66,10 +75,23 @@ def segment_params(
     d2y: float,
     d2z: float,
 ) -> tuple[float, float]:
-    """Parameters ``(s, t)`` of the closest points of ``p0 + s d1`` and ``q0 + t d2``.
+    """Parameters ``(s, t)`` in [0, 1] of the closest points of ``p0 + s d1`` and ``q0 + t d2``.
 
-    The branch-free form of Ericson 5.1.9 used by ``capsules._solve_st``: safe denominators
-    instead of case distinctions (zero-length and parallel segments included).
+    Ericson 5.1.9, branch-free.  With ``r = p0 - q0``, ``a = d1.d1 + ZERO_LENGTH_SQ``,
+    ``e = d2.d2 + ZERO_LENGTH_SQ``, ``b = d1.d2``, ``c = d1.r``, ``f = d2.r``:
+
+    * ``s = clamp((b f - c e) / max(a e - b^2, PARALLEL_SIN_SQ a e))``, the clamped closest
+      point of the two lines (for parallel lines some ``s`` in [0, 1], exactly 0 when ``p`` has
+      zero length, because then ``b = c = 0``; any start works, the next two steps reach a
+      minimiser from it);
+    * ``t = clamp((b s + f) / e)``, the point of ``q`` closest to ``p(s)`` (0 for a zero-length
+      ``q``, where ``b = f = 0``);
+    * ``s = clamp((b t - c) / a)``, recomputed for the clamped ``t`` (Ericson does this only when
+      ``t`` was clamped; elsewhere it gives the same ``s``; 0 for a zero-length ``p``).
+
+    The case distinctions of Ericson (zero-length, parallel, collinear segments) are folded into
+    these safe denominators and clamps; the shift of ``a`` and ``e`` by ``ZERO_LENGTH_SQ``
+    changes the result by a relative 1e-20 / |d|^2, far below rounding for any physical segment.
     """
     rx = p0x - q0x
     ry = p0y - q0y
@@ -88,6 +110,76 @@ def segment_params(
     t = clip01((b * s + f) / e_)
     s = clip01((b * t - c) / a_)
     return s, t
+
+
+@helper
+def closest_points(
+    p0x: float,
+    p0y: float,
+    p0z: float,
+    d1x: float,
+    d1y: float,
+    d1z: float,
+    q0x: float,
+    q0y: float,
+    q0z: float,
+    d2x: float,
+    d2y: float,
+    d2z: float,
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """Closest points of the segments ``p0 + s d1`` and ``q0 + t d2``:
+    ``(s, t, p0 + s d1, q0 + t d2)`` (:func:`segment_params`), the points as ``x, y, z``."""
+    s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
+    px, py, pz = s * d1x + p0x, s * d1y + p0y, s * d1z + p0z
+    qx, qy, qz = t * d2x + q0x, t * d2y + q0y, t * d2z + q0z
+    return s, t, px, py, pz, qx, qy, qz
+
+
+@helper
+def segment_distance(
+    p0x: float,
+    p0y: float,
+    p0z: float,
+    d1x: float,
+    d1y: float,
+    d1z: float,
+    q0x: float,
+    q0y: float,
+    q0z: float,
+    d2x: float,
+    d2y: float,
+    d2z: float,
+) -> float:
+    """Distance [m] between the segments ``p0 + s d1`` and ``q0 + t d2``: ``|p - q|`` of
+    :func:`closest_points`."""
+    _, _, px, py, pz, qx, qy, qz = closest_points(
+        p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z
+    )
+    dx, dy, dz = px - qx, py - qy, pz - qz
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@helper
+def closest_on_segment(
+    xx: float,
+    xy: float,
+    xz: float,
+    ax: float,
+    ay: float,
+    az: float,
+    dx: float,
+    dy: float,
+    dz: float,
+) -> tuple[float, float, float, float]:
+    """Closest point of the segment ``a + t d`` to the point ``x``: ``(t, a + t d)``.
+
+    ``t = clamp((x - a).d / (d.d + ZERO_LENGTH_SQ))``; a zero-length segment has
+    ``(x - a).d = 0`` exactly, hence ``t = 0`` (the point ``a``).
+    """
+    wx, wy, wz = xx - ax, xy - ay, xz - az
+    e_ = dx * dx + dy * dy + dz * dz + ZERO_LENGTH_SQ
+    t = clip01((wx * dx + wy * dy + wz * dz) / e_)
+    return t, ax + t * dx, ay + t * dy, az + t * dz
 
 
 @helper
@@ -132,6 +224,43 @@ def fallback_normal(
     return 0.0, 0.0, 1.0
 
 
+@kernel(void(_R2, _R2, _R2, _F1, _F2, _F1))
+def point_segment_kernel(x, a, b, t_out, point_out, dist):
+    """Closest point of segment ``a[k] -> b[k]`` to ``x[k]`` for each row ``k``
+    (:func:`closest_on_segment`): parameter ``t_out[k]``, point ``point_out[k]`` and distance
+    ``dist[k]`` [m]."""
+    for k in range(x.shape[0]):
+        xx, xy, xz = x[k, 0], x[k, 1], x[k, 2]
+        ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
+        dx, dy, dz = b[k, 0] - ax, b[k, 1] - ay, b[k, 2] - az
+        t, cx, cy, cz = closest_on_segment(xx, xy, xz, ax, ay, az, dx, dy, dz)
+        ex, ey, ez = xx - cx, xy - cy, xz - cz
+        t_out[k] = t
+        point_out[k, 0], point_out[k, 1], point_out[k, 2] = cx, cy, cz
+        dist[k] = math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@kernel(void(_R2, _R2, _R2, _R2, _F1, _F1, _F2, _F2, _F1))
+def segment_pairs_kernel(p0, p1, q0, q1, s_out, t_out, p_out, q_out, dist):
+    """Closest points of segments ``p0[k] -> p1[k]`` and ``q0[k] -> q1[k]`` for each row ``k``
+    (:func:`closest_points`): parameters ``s_out[k]``, ``t_out[k]``, points ``p_out[k]``,
+    ``q_out[k]`` and their distance ``dist[k]`` [m]."""
+    for k in range(p0.shape[0]):
+        p0x, p0y, p0z = p0[k, 0], p0[k, 1], p0[k, 2]
+        d1x, d1y, d1z = p1[k, 0] - p0x, p1[k, 1] - p0y, p1[k, 2] - p0z
+        q0x, q0y, q0z = q0[k, 0], q0[k, 1], q0[k, 2]
+        d2x, d2y, d2z = q1[k, 0] - q0x, q1[k, 1] - q0y, q1[k, 2] - q0z
+        s, t, px, py, pz, qx, qy, qz = closest_points(
+            p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z
+        )
+        dx, dy, dz = px - qx, py - qy, pz - qz
+        s_out[k] = s
+        t_out[k] = t
+        p_out[k, 0], p_out[k, 1], p_out[k, 2] = px, py, pz
+        q_out[k, 0], q_out[k, 1], q_out[k, 2] = qx, qy, qz
+        dist[k] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 @kernel(boolean(_R2, _R2, _R1, _R2, _R2, _R1, _RB1, _F2, _F2, _F2, _F3, _F3, _F3))
 def capsule_pairs_kernel(ra, rb, rr, ha, hb, hr, valid, dist, s_out, t_out, p_out, q_out, n_out):
     """All robot-human capsule pairs: distance, parameters, closest points and normals.
@@ -158,9 +287,9 @@ def capsule_pairs_kernel(ra, rb, rr, ha, hb, hr, valid, dist, s_out, t_out, p_ou
                 continue
             q0x, q0y, q0z = ha[j, 0], ha[j, 1], ha[j, 2]
             d2x, d2y, d2z = hb[j, 0] - q0x, hb[j, 1] - q0y, hb[j, 2] - q0z
-            s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
-            px, py, pz = s * d1x + p0x, s * d1y + p0y, s * d1z + p0z
-            qx, qy, qz = t * d2x + q0x, t * d2y + q0y, t * d2z + q0z
+            s, t, px, py, pz, qx, qy, qz = closest_points(
+                p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z
+            )
             dx, dy, dz = px - qx, py - qy, pz - qz
             axis = math.sqrt(dx * dx + dy * dy + dz * dz)
             d = axis - (rr[i] + hr[j])
@@ -189,11 +318,8 @@ def segments_hit_kernel(p0, p1, a, b, r, out):
         for c in range(a.shape[0]):
             q0x, q0y, q0z = a[c, 0], a[c, 1], a[c, 2]
             d2x, d2y, d2z = b[c, 0] - q0x, b[c, 1] - q0y, b[c, 2] - q0z
-            s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
-            dx = s * d1x + p0x - (t * d2x + q0x)
-            dy = s * d1y + p0y - (t * d2y + q0y)
-            dz = s * d1z + p0z - (t * d2z + q0z)
-            out[k, c] = math.sqrt(dx * dx + dy * dy + dz * dz) < r[c]
+            axis = segment_distance(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
+            out[k, c] = axis < r[c]
 
 
 @kernel(float64(_R2, _R2, _R1, _R2, _R2, _R1, _RB1, int64[:]))
@@ -214,11 +340,8 @@ def min_pair_distance(ra, rb, rr, ha, hb, hr, valid, which):
                 continue
             q0x, q0y, q0z = ha[j, 0], ha[j, 1], ha[j, 2]
             d2x, d2y, d2z = hb[j, 0] - q0x, hb[j, 1] - q0y, hb[j, 2] - q0z
-            s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
-            dx = s * d1x + p0x - (t * d2x + q0x)
-            dy = s * d1y + p0y - (t * d2y + q0y)
-            dz = s * d1z + p0z - (t * d2z + q0z)
-            d = math.sqrt(dx * dx + dy * dy + dz * dz) - (rr[i] + hr[j])
+            axis = segment_distance(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
+            d = axis - (rr[i] + hr[j])
             if math.isnan(d):
                 which[0] = i
                 which[1] = j
@@ -280,9 +403,9 @@ def line_of_sight_kernel(origin, points, valid, proximal, distal, radius, own, r
     passes through no capsule that can hide it: a body capsule ``c`` (axis
     ``points[proximal[c]] -> points[distal[c]]``, radius ``radius[c]``, both end joints valid)
     with ``own[j, c]`` false, or a robot capsule ``(ra, rb, rr)``; a capsule that contains the
-    joint (surface distance <= 0, the formula of ``capsules.closest_point_on_segment``) never
-    hides it.  A hit is an axis distance strictly smaller than the radius, computed with the
-    formula of :func:`segments_hit_kernel` (bit-identical decisions); pairs whose segment stays
+    joint (surface distance <= 0, from :func:`closest_on_segment`) never hides it.  A hit is an
+    axis distance strictly smaller than the radius (:func:`segment_distance`, as in
+    :func:`segments_hit_kernel`: bit-identical decisions); pairs whose segment stays
     :data:`BOUNDING_MARGIN` clear of the capsule's bounding sphere are skipped without it.
 
     Returns the number of visible joints, or ``-1`` if a value read was invalid (a non-finite
@@ -358,19 +481,12 @@ def line_of_sight_kernel(origin, points, valid, proximal, distal, radius, own, r
             q0x, q0y, q0z = cap[c, 0], cap[c, 1], cap[c, 2]
             d2x, d2y, d2z = cap[c, 3], cap[c, 4], cap[c, 5]
             rc = cap[c, 6]
-            s, t = segment_params(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
-            dx = s * d1x + p0x - (t * d2x + q0x)
-            dy = s * d1y + p0y - (t * d2y + q0y)
-            dz = s * d1z + p0z - (t * d2z + q0z)
-            if not math.sqrt(dx * dx + dy * dy + dz * dz) < rc:
+            axis = segment_distance(p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z)
+            if not axis < rc:
                 continue
             # the segment passes through the capsule: it hides the joint unless it contains it
-            wx, wy, wz = xx - q0x, xy - q0y, xz - q0z
-            e_ = d2x * d2x + d2y * d2y + d2z * d2z + ZERO_LENGTH_SQ
-            u = clip01((wx * d2x + wy * d2y + wz * d2z) / e_)
-            ex = xx - (q0x + u * d2x)
-            ey = xy - (q0y + u * d2y)
-            ez = xz - (q0z + u * d2z)
+            _, cx, cy, cz = closest_on_segment(xx, xy, xz, q0x, q0y, q0z, d2x, d2y, d2z)
+            ex, ey, ez = xx - cx, xy - cy, xz - cz
             if math.sqrt(ex * ex + ey * ey + ez * ez) - rc <= 0.0:
                 continue
             seen = False

@@ -7,21 +7,22 @@ points of two segments (Ericson, *Real-Time Collision Detection*, 2005, section 
 
 Segments are parametrised as :math:`p(s) = p_0 + s\\,(p_1 - p_0)`, :math:`s \\in [0, 1]`.  The
 degenerate cases (zero-length segments, parallel, collinear and overlapping segments) are handled
-exactly and without per-element Python branches: Ericson's case distinctions are folded into
-safe denominators and clamps that give the right answer in every case (see :func:`_solve_st`
-and ``docs/geometry.md``).
+exactly and without per-case branches: Ericson's case distinctions are folded into safe
+denominators and clamps that give the right answer in every case
+(:func:`hrcsafe.geometry._kernels.segment_params` and ``docs/geometry.md``).
 
-:func:`capsule_pair_distances` runs every control cycle, :func:`segment_hits_capsules` on every
-line-of-sight query (the simulated cameras use the fused ``line_of_sight_kernel``): their pair
-loops are compiled kernels (:mod:`hrcsafe.geometry._kernels`, the same formulas per pair; about
-3 us for 6 x 12 capsules instead of 40 us of NumPy calls), and the
-values are validated once, on the result.  The broadcasting functions
-(:func:`closest_point_on_segment`, :func:`closest_points_segment_segment`) stay in NumPy.
+This module checks the input and shapes the output; the formulas are implemented once, in the
+compiled kernels of :mod:`hrcsafe.geometry._kernels` (their NumPy reference forms live in the
+tests): the broadcasting functions (:func:`closest_point_on_segment`,
+:func:`closest_points_segment_segment`) run an elementwise kernel over the broadcast rows,
+:func:`capsule_pair_distances` (every control cycle) and :func:`segment_hits_capsules` (every
+line-of-sight query; the simulated cameras use the fused ``line_of_sight_kernel``) a pair loop
+(about 3 us for 6 x 12 capsules instead of 40 us of NumPy calls).  Values are validated once,
+on the result, where that is cheaper than checking the input.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import NamedTuple, NoReturn
 
 import numpy as np
@@ -32,9 +33,10 @@ from hrcsafe.geometry import _kernels
 from hrcsafe.geometry._kernels import (
     capsule_pairs_kernel,
     min_pair_distance_batch,
+    point_segment_kernel,
+    segment_pairs_kernel,
     segments_hit_kernel,
 )
-from hrcsafe.geometry.transforms import cross
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -175,93 +177,15 @@ def _same_count(names: str, a: FloatArray, b: FloatArray) -> None:
         )
 
 
-# --------------------------------------------------------------------------------------------
-# kernels
-# --------------------------------------------------------------------------------------------
-
-
-def _vecdot_einsum(x: FloatArray, y: FloatArray) -> FloatArray:
-    return np.einsum("...k,...k->...", x, y)
-
-
-#: Row-wise dot product over the last axis (the ``np.vecdot`` ufunc of NumPy >= 2, which costs a
-#: third of ``einsum`` on small arrays).
-_vecdot: Callable[[FloatArray, FloatArray], FloatArray] = getattr(np, "vecdot", _vecdot_einsum)
-
-
-def _solve_st(
-    a_: FloatArray, e_: FloatArray, b: FloatArray, c: FloatArray, f: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Segment parameters ``(s, t)`` of the closest points, Ericson 5.1.9, branch-free.
-
-    With ``d1 = p1 - p0``, ``d2 = q1 - q0``, ``r = p0 - q0``: ``a_ = d1.d1 + ZERO_LENGTH_SQ``,
-    ``e_ = d2.d2 + ZERO_LENGTH_SQ``, ``b = d1.d2``, ``c = d1.r``, ``f = d2.r`` (broadcastable).
-
-    Ericson's branches are folded into safe denominators, so that no per-case selection is
-    needed (the shift of ``a`` and ``e`` by ``ZERO_LENGTH_SQ`` changes the result by a relative
-    1e-20 / |d|^2, far below rounding for any physical segment):
-
-    * ``s`` is the clamped closest point of the two lines.  For parallel lines the denominator
-      ``a e - b^2`` is floored at ``PARALLEL_SIN_SQ a e``, which gives some ``s`` in [0, 1]
-      (exactly 0 when ``p`` has zero length, because then ``b = c = 0``); for parallel segments
-      any start works, because the next two steps reach a minimiser from it.
-    * ``t = clamp((b s + f) / e)``, the point of ``q`` closest to ``p(s)``; a zero-length ``q``
-      has ``b = f = 0``, hence ``t = 0``.
-    * ``s = clamp((b t - c) / a)``, recomputed for the clamped ``t`` (Ericson does this only
-      when ``t`` was clamped; elsewhere it gives the same ``s``).  A zero-length ``p`` gives 0.
-    """
-    ae = a_ * e_
-    denom = np.maximum(ae - b * b, PARALLEL_SIN_SQ * ae)
-    s = ((b * f - c * e_) / denom).clip(0.0, 1.0)
-    t = ((b * s + f) / e_).clip(0.0, 1.0)
-    s = ((b * t - c) / a_).clip(0.0, 1.0)
-    return s, t
-
-
-def _pair_core(
-    p0: FloatArray, d1: FloatArray, q0: FloatArray, d2: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """All-pairs closest points of segments ``p0 + s d1`` (n) and ``q0 + t d2`` (m).
-
-    Returns ``s, t`` (n, m), ``p, q, diff = p - q`` (n, m, 3) and the axis distance (n, m).
-    """
-    a_ = (_vecdot(d1, d1) + ZERO_LENGTH_SQ)[:, None]
-    e_ = _vecdot(d2, d2) + ZERO_LENGTH_SQ
-    r = p0[:, None, :] - q0
-    s, t = _solve_st(a_, e_, d1 @ d2.T, _vecdot(d1[:, None, :], r), _vecdot(r, d2))
-    p = s[..., None] * d1[:, None, :]
-    p += p0[:, None, :]
-    q = t[..., None] * d2
-    q += q0
-    diff = p - q
-    return s, t, p, q, diff, np.sqrt(_vecdot(diff, diff))
-
-
-def _unit_perpendicular(v: FloatArray) -> FloatArray:
-    """A unit vector perpendicular to each ``v`` (..., 3); zero where ``v`` is zero."""
-    k = np.argmin(np.abs(v), axis=-1)
-    w = cross(v, np.eye(3)[k])
-    n = np.sqrt(_vecdot(w, w))[..., None]
-    return w / np.where(n > 0.0, n, 1.0)
-
-
-def _fallback_normals(d1: FloatArray, d2: FloatArray) -> FloatArray:
-    """Normals (n, m, 3) for coincident closest points of robot axes d1 and human axes d2."""
-    common = cross(d1[:, None, :], d2[None, :, :])
-    cn = np.sqrt(_vecdot(common, common))
-    l1 = np.sqrt(_vecdot(d1, d1))
-    l2 = np.sqrt(_vecdot(d2, d2))
-    crossing = cn > 1e-9 * l1[:, None] * l2[None, :]
-    fb = np.where(
-        (l1 * l1 > ZERO_LENGTH_SQ)[:, None, None],
-        _unit_perpendicular(d1)[:, None, :],
-        np.where(
-            (l2 * l2 > ZERO_LENGTH_SQ)[None, :, None],
-            _unit_perpendicular(d2)[None, :, :],
-            np.array([0.0, 0.0, 1.0]),
-        ),
-    )
-    return np.where(crossing[:, :, None], common / np.where(crossing, cn, 1.0)[:, :, None], fb)
+def _broadcast_rows(names: str, *arrays: FloatArray) -> tuple[tuple[int, ...], list[FloatArray]]:
+    """The broadcast shape ``(..., 3)`` of ``arrays`` and each of them broadcast to it, as rows
+    ``(k, 3)`` for the elementwise kernels."""
+    try:
+        shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    except ValueError as exc:
+        got = ", ".join(str(a.shape) for a in arrays)
+        raise GeometryError(f"{names} must broadcast, got {got}") from exc
+    return shape, [np.broadcast_to(a, shape).reshape(-1, 3) for a in arrays]
 
 
 # --------------------------------------------------------------------------------------------
@@ -279,7 +203,8 @@ def closest_point_on_segment(x: ArrayLike, a: ArrayLike, b: ArrayLike) -> PointS
         p^\\star = a + t^\\star (b - a)
 
     A zero-length segment (``a == b``) is the point ``a`` (``t = 0``); the squared length in the
-    denominator is shifted by ``ZERO_LENGTH_SQ`` [m^2] to allow it.
+    denominator is shifted by ``ZERO_LENGTH_SQ`` [m^2] to allow it.  Computed row by row over
+    the broadcast inputs (:func:`~hrcsafe.geometry._kernels.point_segment_kernel`).
 
     Parameters
     ----------
@@ -299,21 +224,15 @@ def closest_point_on_segment(x: ArrayLike, a: ArrayLike, b: ArrayLike) -> PointS
         If an input is not an array of 3-vectors, has non-finite values, or the shapes do not
         broadcast.
     """
-    xa = _points("x", x)
-    aa = _points("a", a)
-    ba = _points("b", b)
-    try:
-        d = ba - aa
-        w = xa - aa
-    except ValueError as exc:
-        raise GeometryError(
-            f"x, a, b must broadcast, got {xa.shape}, {aa.shape}, {ba.shape}"
-        ) from exc
-    # a zero-length segment has w.d == 0 exactly, hence t == 0
-    t = np.asarray(_vecdot(w, d) / (_vecdot(d, d) + ZERO_LENGTH_SQ)).clip(0.0, 1.0)
-    point = aa + t[..., None] * d
-    diff = xa - point
-    dist = np.sqrt(_vecdot(diff, diff))
+    shape, (xr, ar, br) = _broadcast_rows(
+        "x, a, b", _points("x", x), _points("a", a), _points("b", b)
+    )
+    k = xr.shape[0]
+    t, point, dist = np.empty(k), np.empty((k, 3)), np.empty(k)
+    point_segment_kernel(xr, ar, br, t, point, dist)
+    lead = shape[:-1]
+    # (scalars, not 0-d arrays, for a single point, as NumPy's reductions give)
+    t, point, dist = t.reshape(lead)[()], point.reshape(shape), dist.reshape(lead)[()]
     return PointSegment(t=t, point=point, distance=dist)
 
 
@@ -338,7 +257,9 @@ def closest_points_segment_segment(
     (:math:`a e - b^2 \\le 10^{-14} a e`) any start :math:`s` leads to a minimiser; a zero-length
     segment is a point (parameter 0).  All cases are exact: the returned points lie on the
     segments and achieve the minimum distance (for parallel overlapping segments the minimiser is
-    not unique; one of them is returned).
+    not unique; one of them is returned).  Computed row by row over the broadcast inputs
+    (:func:`~hrcsafe.geometry._kernels.segment_pairs_kernel`; the branch-free form of the
+    algorithm: :func:`~hrcsafe.geometry._kernels.segment_params`).
 
     Parameters
     ----------
@@ -358,27 +279,20 @@ def closest_points_segment_segment(
         If an input is not an array of 3-vectors, has non-finite values, or the shapes do not
         broadcast.
     """
-    p0a = _points("p0", p0)
-    p1a = _points("p1", p1)
-    q0a = _points("q0", q0)
-    q1a = _points("q1", q1)
-    try:
-        d1 = p1a - p0a
-        d2 = q1a - q0a
-        r = p0a - q0a
-        np.broadcast_shapes(d1.shape, d2.shape)
-    except ValueError as exc:
-        raise GeometryError(
-            f"p0, p1, q0, q1 must broadcast, got {p0a.shape}, {p1a.shape}, {q0a.shape}, {q1a.shape}"
-        ) from exc
-    a_ = _vecdot(d1, d1) + ZERO_LENGTH_SQ
-    e_ = _vecdot(d2, d2) + ZERO_LENGTH_SQ
-    s, t = _solve_st(a_, e_, _vecdot(d1, d2), _vecdot(d1, r), _vecdot(d2, r))
-    s, t = np.asarray(s), np.asarray(t)
-    p = p0a + s[..., None] * d1
-    q = q0a + t[..., None] * d2
-    diff = p - q
-    dist = np.sqrt(_vecdot(diff, diff))
+    shape, (p0r, p1r, q0r, q1r) = _broadcast_rows(
+        "p0, p1, q0, q1",
+        _points("p0", p0),
+        _points("p1", p1),
+        _points("q0", q0),
+        _points("q1", q1),
+    )
+    k = p0r.shape[0]
+    s, t, dist = np.empty(k), np.empty(k), np.empty(k)
+    p, q = np.empty((k, 3)), np.empty((k, 3))
+    segment_pairs_kernel(p0r, p1r, q0r, q1r, s, t, p, q, dist)
+    lead = shape[:-1]
+    s, t, dist = s.reshape(lead), t.reshape(lead), dist.reshape(lead)[()]
+    p, q = p.reshape(shape), q.reshape(shape)
     return SegmentPair(s=s, t=t, p=p, q=q, distance=dist)
 
 

@@ -8,10 +8,11 @@ fast-math), so it returns the NumPy form's numbers bit for bit (tested).
 
 :func:`bone_pose_kernel`, :func:`bone_frames_kernel`, :func:`body_axes_kernel` and
 :func:`root_rates_kernel` are behind the bone frames, quaternions and rates of
-:mod:`hrcsafe.human.motion` (``HumanMotion.state``, ``bone_frames``, ``bone_orientations``): the
-walk down the tree of the module docstring there, bone by bone in floats, in the order of
-operations of the plain-Python form they replace, so that they give its numbers bit for bit
-(tested against it, kept in ``tests/human/test_motion_kernels.py``).
+:mod:`hrcsafe.human.bone_frames` (``bone_frames``, ``bone_orientations``) and
+:mod:`hrcsafe.human.motion` (``HumanMotion.state``): the walk down the tree of the module
+docstring of ``bone_frames``, bone by bone in floats, in the order of operations of the
+plain-Python form they replace, so that they give its numbers bit for bit (tested against it,
+kept in ``tests/human/test_motion_kernels.py``).
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ def correct_bones_kernel(p, valid, parents, ref, epsilon, out):
 
 
 # --------------------------------------------------------------------------------------------
-# bone frames, quaternions and swing rates (hrcsafe.human.motion)
+# bone frames, quaternions and swing rates (hrcsafe.human.bone_frames)
 # --------------------------------------------------------------------------------------------
 
 _R2 = types.Array(float64, 2, "A", readonly=True)
@@ -89,10 +90,10 @@ _F3 = float64[:, :, :]
 _B1 = boolean[:]
 _B2 = boolean[:, :]
 
-#: Bones shorter than this [m] have no direction (``motion.MIN_BONE_LENGTH``).
+#: Bones shorter than this [m] have no direction (``bone_frames.MIN_BONE_LENGTH``).
 MIN_BONE_LENGTH = 1e-9
 #: Weight of the transported twist reference against the limb-plane normal
-#: (``motion.PLANE_FALLBACK_WEIGHT``).
+#: (``bone_frames.PLANE_FALLBACK_WEIGHT``).
 PLANE_FALLBACK_WEIGHT = 0.25
 
 

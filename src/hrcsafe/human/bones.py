@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hrcsafe.errors import ConfigError, GeometryError
 from hrcsafe.human._kernels import correct_bones_kernel
-from hrcsafe.human.motion import check_joint_positions, check_joint_valid
+from hrcsafe.human.bone_frames import check_joint_positions, check_joint_valid
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 
 FloatArray = NDArray[np.float64]

@@ -47,7 +47,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hrcsafe.errors import ConfigError
-from hrcsafe.human.motion import _PartlyMoving, state_from_kinematics
+from hrcsafe.human.bone_frames import state_from_kinematics
+from hrcsafe.human.motion import _PartlyMoving
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState
 

@@ -40,7 +40,7 @@ The *distal* segment's rotation vector comes closest: the elbow -> wrist directi
 Vicon hand's local -x axis (spread 0.02-0.18, mean resultant length 0.98-1.00) and the trunk
 near the collar's (0.01-0.05), but the upper arm in the elbow's frame still spreads by
 0.02-0.42.  No reading gives a usable bone frame, and none gives the twist.  So orientations
-are derived from the positions (:func:`~hrcsafe.human.motion.bone_orientations`), as a
+are derived from the positions (:func:`~hrcsafe.human.bone_frames.bone_orientations`), as a
 depth-camera skeleton tracker would; the raw values are kept in
 :attr:`ViconRecording.raw_rotations` for reference only.
 

@@ -40,8 +40,9 @@ from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.settings import EstimatorSettings
-from hrcsafe.tracking.bank import TrackerBank, TrackerCounters
+from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
+from hrcsafe.tracking.results import TrackerCounters
 from hrcsafe.tracking.settings import FusionCamera
 from hrcsafe.tracking.sources import SkeletonSource
 from hrcsafe.tracking.stuck import FrozenFrameFilter

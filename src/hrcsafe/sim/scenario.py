@@ -64,8 +64,10 @@ class RobotSpec(Settings):
         A robot with a capsule file (``hrcsafe.robot.model.available_robots()``).
     capsule_file : str
         Your own capsule file ("" for the packaged one).
-    base_xyz, base_rpy_deg : tuple of 3 float
-        The base pose in the world [m, deg].
+    base_xyz : tuple of 3 float
+        The base's position in the world [m].
+    base_rpy_deg : tuple of 3 float
+        The base's orientation in the world, roll-pitch-yaw [deg].
     q_seed : tuple of float
         IK seed for the first path point [rad] (empty: mid-range).
     """
@@ -134,16 +136,29 @@ class ScriptedHumanSpec(Settings):
 
     Attributes
     ----------
-    pelvis_xyz, target_xyz : tuple of 3 float
-        Where the person stands and the point the right hand reaches [m].
+    kind : {"scripted"}
+        This kind of person.
+    pelvis_xyz : tuple of 3 float
+        Where the person stands (the pelvis) [m], world frame.
+    target_xyz : tuple of 3 float
+        The point the right hand reaches [m], world frame.
     yaw_deg : float
         Facing direction [deg] (180: facing the robot at the origin).
-    start_s, hold_s, pause_s : float
-        When the reach starts, how long the hand holds, the rest between reaches [s].
-    reach_s, peak_speed, withdraw_s : float
-        Reach duration [s] or peak hand speed [m/s]; withdrawal duration [s].
+    start_s : float
+        When the reach starts [s].
+    reach_s : float
+        Duration of the reach [s] (unset: from ``peak_speed``, or a 1.0 m/s peak).
+    peak_speed : float
+        Peak hand speed of the reach [m/s] instead of ``reach_s`` (the motion allows up to
+        3 m/s).
+    hold_s : float
+        How long the hand holds at the target [s].
+    withdraw_s : float
+        Duration of the withdrawal [s] (unset: as the reach).
     repeats : int
         Number of reaches.
+    pause_s : float
+        Rest between reaches [s].
     """
 
     section = "human"
@@ -167,6 +182,8 @@ class ViconHumanSpec(Settings):
 
     Attributes
     ----------
+    kind : {"vicon"}
+        This kind of person.
     recording : str
         A file name (without ``.csv``) in the data directory.
     data_dir : str
@@ -349,8 +366,10 @@ class Scenario(Settings):
 
     Attributes
     ----------
-    name, description : str
-        Identification.
+    name : str
+        The scenario's name.
+    description : str
+        One line shown by ``hrcsafe scenarios``.
     duration_s : float
         Simulated time [s].
     seed : int

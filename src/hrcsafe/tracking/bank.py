@@ -32,18 +32,18 @@ models and every rule of this module in full; in short:
   no frame with a valid joint has been captured within ``timeout_s``, or when no joint is valid.
 
 Speed: a frame's checks, its transform into the base frame and the whole predict-gate-update of
-all joints are three compiled kernels (:mod:`hrcsafe.tracking._kernels`, the formulas of
-:mod:`~hrcsafe.tracking.lkf` and :mod:`~hrcsafe.tracking.qekf` per joint); about 20 us a
-17-joint frame instead of 300 us of batched NumPy calls (``docs/performance.md``).
+all joints are three compiled kernels (:mod:`hrcsafe.tracking._kernels`, which implement the
+models of :mod:`~hrcsafe.tracking.lkf` and :mod:`~hrcsafe.tracking.qekf` per joint and the
+rules above); about 20 us a 17-joint frame instead of 300 us of batched NumPy calls
+(``docs/performance.md``).  The frame results and counters are the types of
+:mod:`hrcsafe.tracking.results`.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from bisect import bisect_right
 from collections.abc import Mapping
-from dataclasses import dataclass
 from types import MappingProxyType
 from typing import NamedTuple
 
@@ -56,6 +56,13 @@ from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.tracking import _kernels, lkf, qekf
 from hrcsafe.tracking.frames import QUATERNION_NORM_TOLERANCE, SkeletonFrame, validate_frame
+from hrcsafe.tracking.results import (
+    DROP_REASONS,
+    FrameResult,
+    FrameStatus,
+    GateCounts,
+    TrackerCounters,
+)
 from hrcsafe.tracking.settings import FusionCamera, FusionSettings, GateSettings, ProcessSettings
 
 FloatArray = NDArray[np.float64]
@@ -64,121 +71,6 @@ BoolArray = NDArray[np.bool_]
 # EKF row reported for an invalid joint: identity quaternion, NaN rates
 _INVALID_EKF_ROW = np.array([1.0, 0.0, 0.0, 0.0] + [np.nan] * 6)
 
-#: Reasons for which :meth:`TrackerBank.process_or_drop` drops a frame (keys of the counters).
-DROP_REASONS = ("stamp", "shape", "non_finite", "quaternion", "backwards", "unknown_camera")
-
-
-class FrameStatus(enum.Enum):
-    """What :meth:`TrackerBank.process` did with a frame."""
-
-    #: Applied in capture order.
-    APPLIED = "applied"
-    #: Late (older than frames already applied): inserted, newer frames re-applied.
-    REORDERED = "reordered"
-    #: Too old to be inserted (``max_delay_s`` or history exceeded): ignored.
-    DROPPED_LATE = "dropped_late"
-    #: Malformed, ignored by :meth:`TrackerBank.process_or_drop`.
-    DROPPED_INVALID = "dropped_invalid"
-
-
-class GateCounts(NamedTuple):
-    """Number of joints of one frame that failed each gate (a joint may fail several)."""
-
-    linear_velocity: int = 0
-    linear_acceleration: int = 0
-    position_mahalanobis: int = 0
-    angular_velocity: int = 0
-    angular_acceleration: int = 0
-    orientation_mahalanobis: int = 0
-
-
-class FrameResult(NamedTuple):
-    """The outcome of one frame.
-
-    Attributes
-    ----------
-    status : FrameStatus
-        Applied, re-ordered or dropped.
-    camera_id : str
-        The frame's camera.
-    stamp : float
-        Its capture stamp [s].
-    accepted : int
-        Joints whose position and orientation were both used (update or (re-)initialisation).
-    rejected : int
-        Joints with a position or an orientation measurement rejected by a gate.
-    accepted_positions, accepted_orientations : int
-        Position / orientation measurements used (updates plus (re-)initialisations).
-    rejected_positions, rejected_orientations : int
-        Position / orientation measurements rejected by a gate.
-    initialised : int
-        Joints (re-)initialised from this frame (position or orientation).
-    occluded : int
-        Joints not valid in the frame.
-    replayed : int
-        Newer frames re-applied after inserting this (late) frame.
-    gates : GateCounts
-        Rejections by gate.
-    drop_reason : str
-        One of :data:`DROP_REASONS`, ``"late"``, or ``""`` when the frame was used.
-    """
-
-    status: FrameStatus
-    camera_id: str
-    stamp: float
-    accepted: int = 0
-    rejected: int = 0
-    accepted_positions: int = 0
-    accepted_orientations: int = 0
-    rejected_positions: int = 0
-    rejected_orientations: int = 0
-    initialised: int = 0
-    occluded: int = 0
-    replayed: int = 0
-    gates: GateCounts = GateCounts()
-    drop_reason: str = ""
-
-
-@dataclass(frozen=True)
-class TrackerCounters:
-    """Cumulative counters of a :class:`TrackerBank` (tallied when a frame first arrives).
-
-    Attributes
-    ----------
-    frames_received : int
-        Frames passed to :meth:`~TrackerBank.process` / :meth:`~TrackerBank.process_or_drop`.
-    frames_applied : int
-        Frames used (in order or re-ordered).
-    frames_reordered : int
-        Late frames inserted into the history (out-of-order arrivals).
-    frames_replayed : int
-        Re-applications of newer frames caused by those insertions.
-    frames_dropped_late : int
-        Frames too old to be inserted.
-    frames_dropped_invalid : int
-        Malformed frames dropped by :meth:`~TrackerBank.process_or_drop`.
-    drop_reasons : Mapping[str, int]
-        Malformed frames by reason (:data:`DROP_REASONS`).
-    positions_rejected, orientations_rejected : int
-        Measurements rejected by a gate.
-    gates : GateCounts
-        Rejections by gate.
-    initialisations : int
-        Joint (re-)initialisations (position or orientation).
-    """
-
-    frames_received: int
-    frames_applied: int
-    frames_reordered: int
-    frames_replayed: int
-    frames_dropped_late: int
-    frames_dropped_invalid: int
-    drop_reasons: Mapping[str, int]
-    positions_rejected: int
-    orientations_rejected: int
-    gates: GateCounts
-    initialisations: int
-
 
 class _Camera(NamedTuple):
     rot_t: FloatArray  # (3, 3) transposed camera->base rotation
@@ -186,7 +78,7 @@ class _Camera(NamedTuple):
     quat_t: FloatArray  # (4, 4) transposed L(q_C):  q_base = q_cam @ quat_t
     Rp: FloatArray  # (3, 3) base-frame position covariance
     Rq: FloatArray  # (4, 4) base-frame quaternion covariance
-    allowance: FloatArray  # (2, 1) noise allowance [m], [rad] of the plausibility gates
+    allowance: tuple[float, float]  # noise allowance [m], [rad] of the plausibility gates
 
 
 class _Measurement(NamedTuple):
@@ -194,12 +86,6 @@ class _Measurement(NamedTuple):
     positions: FloatArray  # (J, 3) base frame (0 where invalid)
     quaternions: FloatArray  # (J, 4) base frame (identity where invalid)
     valid: BoolArray  # (J,)
-
-
-# rows of the per-frame mask table ``(_N_ROWS, 2, J)``; pair index 0: position, 1: orientation
-_R_INI, _R_ACC, _R_GV, _R_GA, _R_GM, _R_REJ, _R_BOTH, _R_ANY = range(8)
-_N_ROWS = 8
-# in the last two rows: [accepted both, rejected any] and [initialised any, occluded]
 
 
 class _State:
@@ -301,11 +187,9 @@ class TrackerBank:
             Lc = qekf.left_matrix(matrix_to_quat(C)[None])[0]
             # noise allowance of the plausibility gates: kappa sigma [m] and 2 kappa sigma_q [rad]
             k = g.noise_sigmas
-            allowance = np.array(
-                [
-                    [k * np.sqrt(np.linalg.eigvalsh(Rp)[-1])],
-                    [2 * k * np.sqrt(np.linalg.eigvalsh(Rq)[-1])],
-                ]
+            allowance = (
+                float(k * np.sqrt(np.linalg.eigvalsh(Rp)[-1])),
+                float(2 * k * np.sqrt(np.linalg.eigvalsh(Rq)[-1])),
             )
             cams.append(
                 _Camera(
@@ -314,7 +198,7 @@ class TrackerBank:
             )
         self._cams = tuple(cams)
         self._kernel_key: tuple[object, ...] = ()
-        self._counts = np.zeros((_N_ROWS, 2), dtype=np.int64)
+        self._counts = np.zeros((_kernels.N_COUNT_ROWS, 2), dtype=np.int64)
         self._state = _State(self._n)
         self._last_stamp = dict.fromkeys(self._camera_ids, -np.inf)
         # re-ordering history: frames in stamp order and the state after each
@@ -427,7 +311,7 @@ class TrackerBank:
         xl = np.empty((n, lkf.STATE_DIM))
         xe = np.empty((n, qekf.STATE_DIM))
         jv = np.empty(n, dtype=bool)
-        # lkf.extrapolate and qekf.extrapolate of every joint, in one kernel call
+        # the mean extrapolation of every joint's LKF and EKF, in one kernel call
         any_valid = _kernels.estimate_kernel(s.lx, s.ex, s.t_f, s.t_acc, t, timeout, xl, xe, jv)
         valid = bool(t - s.scalars[0] <= timeout) and any_valid
         if not valid or not jv.all():
@@ -589,74 +473,80 @@ class TrackerBank:
     def _result(
         self, status: FrameStatus, cid: str, t: float, counts: list[list[int]], n_replay: int
     ) -> FrameResult:
-        gv, ga, gm = counts[_R_GV], counts[_R_GA], counts[_R_GM]
+        k = _kernels
+        gv, ga, gm = counts[k.R_GV], counts[k.R_GA], counts[k.R_GM]
         gates = GateCounts(gv[0], ga[0], gm[0], gv[1], ga[1], gm[1])
-        rej = counts[_R_REJ]
+        rej = counts[k.R_REJ]
         c = self._c
         c["rej_p"] += rej[0]
         c["rej_q"] += rej[1]
-        c["init"] += counts[_R_ANY][0]
+        c["init"] += counts[k.R_ANY][0]
         tot = self._gate_tot
         for i, v in enumerate(gates):
             tot[i] += v
-        acc, ini = counts[_R_ACC], counts[_R_INI]
+        acc, ini = counts[k.R_ACC], counts[k.R_INI]
         return FrameResult(
             status=status,
             camera_id=cid,
             stamp=t,
-            accepted=counts[_R_BOTH][0],
-            rejected=counts[_R_BOTH][1],
+            accepted=counts[k.R_BOTH][0],
+            rejected=counts[k.R_BOTH][1],
             accepted_positions=acc[0] + ini[0],
             accepted_orientations=acc[1] + ini[1],
             rejected_positions=rej[0],
             rejected_orientations=rej[1],
-            initialised=counts[_R_ANY][0],
-            occluded=counts[_R_ANY][1],
+            initialised=counts[k.R_ANY][0],
+            occluded=counts[k.R_ANY][1],
             replayed=n_replay,
             gates=gates,
         )
 
-    def _kernel_params(self) -> FloatArray:
-        """The settings as :func:`hrcsafe.tracking._kernels.apply_frame` reads them (rebuilt
-        when a settings object of the bank is replaced)."""
+    def _kernel_params(self) -> tuple[tuple[_kernels.GateParams, ...], _kernels.ProcessParams]:
+        """The settings as :func:`hrcsafe.tracking._kernels.apply_frame` reads them: the gate
+        parameters of each camera and the process parameters (rebuilt when a settings object
+        of the bank is replaced)."""
         g, ps = self.gate_settings, self.process_settings
         key = self._kernel_key
         if not key or key[0] is not g or key[1] is not ps:
-            k = _kernels
-            p = np.empty(k.N_PARAMS)
-            p[k.P_REINIT] = g.reinit_after_s
-            p[k.P_MIN_INTERVAL] = g.min_interval_s
-            p[k.P_WARMUP] = g.warmup_updates
-            p[k.P_CHI2] = g.chi2_threshold
-            p[k.P_V_MAX_P] = g.max_linear_velocity
-            p[k.P_V_MAX_Q] = g.max_angular_velocity
-            p[k.P_A_MAX_P] = g.max_linear_acceleration
-            p[k.P_A_MAX_Q] = g.max_angular_acceleration
-            p[k.P_LKF_WHITE_JERK] = 1.0 if ps.lkf.model == "white_jerk" else 0.0
-            p[k.P_JERK_PSD] = ps.lkf.jerk_psd
-            p[k.P_INIT_V] = ps.lkf.init_velocity_std
-            p[k.P_INIT_A] = ps.lkf.init_acceleration_std
-            p[k.P_INIT_W] = ps.ekf.init_omega_std
-            p[k.P_INIT_ALPHA] = ps.ekf.init_alpha_std
-            self._params = p
+            self._gate_params = tuple(
+                _kernels.GateParams(
+                    reinit_after_s=float(g.reinit_after_s),
+                    min_interval_s=float(g.min_interval_s),
+                    warmup_updates=float(g.warmup_updates),
+                    chi2_threshold=float(g.chi2_threshold),
+                    max_linear_velocity=float(g.max_linear_velocity),
+                    max_angular_velocity=float(g.max_angular_velocity),
+                    max_linear_acceleration=float(g.max_linear_acceleration),
+                    max_angular_acceleration=float(g.max_angular_acceleration),
+                    allowance_position=c.allowance[0],
+                    allowance_orientation=c.allowance[1],
+                )
+                for c in self._cams
+            )
+            self._process_params = _kernels.ProcessParams(
+                jerk_psd=float(ps.lkf.jerk_psd),
+                init_velocity_std=float(ps.lkf.init_velocity_std),
+                init_acceleration_std=float(ps.lkf.init_acceleration_std),
+                init_omega_std=float(ps.ekf.init_omega_std),
+                init_alpha_std=float(ps.ekf.init_alpha_std),
+            )
+            self._white_jerk = ps.lkf.model == "white_jerk"
             self._lkf_q_rate = ps.lkf.q_rate
             self._ekf_q_rate = ps.ekf.q_rate
             self._kernel_key = (g, ps)
-        return self._params
+        return self._gate_params, self._process_params
 
     def _apply(self, t: float, meas: _Measurement) -> list[list[int]]:
         """Predict, gate and update the joints valid in one (base-frame) measurement.
 
         One call of :func:`hrcsafe.tracking._kernels.apply_frame` (the rules of the module
-        docstring, the formulas of :mod:`~hrcsafe.tracking.lkf` and
+        docstring, the models of :mod:`~hrcsafe.tracking.lkf` and
         :mod:`~hrcsafe.tracking.qekf`).  Returns the per-frame counts, ``counts[row][pair]``
-        (rows ``_R_*``).
+        (rows ``_kernels.R_*``, pair 0 position, 1 orientation).
         """
         s = self._state
         c = self._cams[meas.camera]
-        params = self._kernel_params()
-        params[_kernels.P_ALLOW_P] = c.allowance[0, 0]
-        params[_kernels.P_ALLOW_Q] = c.allowance[1, 0]
+        gate, process = self._kernel_params()
         counts = self._counts
         _kernels.apply_frame(
             s.lx,
@@ -675,70 +565,9 @@ class TrackerBank:
             c.Rq,
             self._lkf_q_rate,
             self._ekf_q_rate,
-            params,
+            self._white_jerk,
+            gate[meas.camera],
+            process,
             counts,
         )
         return counts.tolist()
-
-    def _apply_numpy(self, t: float, meas: _Measurement) -> list[list[int]]:
-        """:meth:`_apply` in batched NumPy over the joints (the implementation before the
-        kernel), kept as the executable reference of its formulas: the tests run both."""
-        s = self._state
-        g = self.gate_settings
-        ps = self.process_settings
-        M = np.zeros((_N_ROWS, 2, self._n), dtype=bool)
-        c = self._cams[meas.camera]
-        vis = meas.valid
-        v_max = np.array([[g.max_linear_velocity], [g.max_angular_velocity]])
-        a_max = np.array([[g.max_linear_acceleration], [g.max_angular_acceleration]])
-        if not vis.any():
-            M[...] = False
-            np.logical_not(vis, out=M[_R_ANY, 1])
-            return np.count_nonzero(M, axis=2).tolist()
-        if t > s.scalars[0]:
-            s.scalars[0] = t
-        # rows: 0 position (LKF), 1 orientation (EKF)
-        since = t - s.t_acc
-        ini = np.logical_and(vis, since > g.reinit_after_s, out=M[_R_INI])
-        gated = vis > ini  # valid and not re-initialised (boolean a & ~b)
-        dt = np.where(gated, t - s.t_f, 0.0)
-        lkf.predict(s.lx, s.lP, dt[0], ps.lkf)
-        qekf.predict(s.ex, s.eP, dt[1], ps.ekf)
-        np.copyto(s.t_f, t, where=vis)
-        # innovations; occluded joints carry placeholder measurements (finite, never used)
-        r_p = meas.positions - s.lx[:, 0:3]
-        q = s.ex[:, 0:4]
-        r_q = qekf.make_continuous(meas.quaternions, q) - q
-        Si_p = lkf.inv_batch(s.lP[:, 0:3, 0:3] + c.Rp)
-        Si_q = lkf.inv_batch(s.eP[:, 0:4, 0:4] + c.Rq)
-        # gates (Table 1 plausibility, chi-square)
-        jump, d2 = np.zeros((2, self._n)), np.zeros((2, self._n))
-        np.sqrt(np.einsum("bi,bi->b", r_p, r_p), out=jump[0])
-        jump[1] = qekf.rotation_angle(r_q)
-        np.einsum("bi,bij,bj->b", r_p, Si_p, r_p, out=d2[0])
-        np.einsum("bi,bij,bj->b", r_q, Si_q, r_q, out=d2[1])
-        tau = np.maximum(since, g.min_interval_s)
-        warm = gated & (s.n_acc >= g.warmup_updates)
-        excess = jump - c.allowance
-        gv = np.logical_and(warm, excess > v_max * tau, out=M[_R_GV])
-        tau *= tau
-        ga = np.logical_and(warm, excess > a_max * tau, out=M[_R_GA])
-        gm = np.logical_and(gated, d2 > g.chi2_threshold, out=M[_R_GM])
-        rej = np.logical_or(gv, ga, out=M[_R_REJ])
-        rej |= gm
-        acc = np.greater(gated, rej, out=M[_R_ACC])  # gated & ~rejected
-        # updates and (re-)initialisations
-        lkf.joseph_update(s.lx, s.lP, r_p, Si_p, c.Rp, acc[0])
-        qekf.update(s.ex, s.eP, r_q, Si_q, c.Rq, acc[1])
-        if ini.any():
-            lkf.initialise(s.lx, s.lP, meas.positions, c.Rp, ini[0], ps.lkf)
-            qekf.initialise(s.ex, s.eP, meas.quaternions, c.Rq, ini[1], ps.ekf)
-        used = acc | ini
-        np.copyto(s.t_acc, t, where=used)
-        s.n_acc += acc
-        np.copyto(s.n_acc, 1.0, where=ini)
-        np.logical_and(used[0], used[1], out=M[_R_BOTH, 0])
-        np.logical_or(rej[0], rej[1], out=M[_R_BOTH, 1])
-        np.logical_or(ini[0], ini[1], out=M[_R_ANY, 0])
-        np.logical_not(vis, out=M[_R_ANY, 1])
-        return np.count_nonzero(M, axis=2).tolist()
