@@ -65,7 +65,7 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.control.limits import AccelerationLimit, VelocityLimit
+from hrcsafe.control.limits import JointLimits
 from hrcsafe.control.nominal import CartesianAcceleration, PathTracker
 from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost
 from hrcsafe.control.solver import DaqpSolver
@@ -341,7 +341,7 @@ def _time_qp_path(
     :meth:`DaqpSolver.solve` (checks included)."""
     s = demo.settings
     solver = DaqpSolver()
-    limits = (AccelerationLimit(s.alpha), VelocityLimit(s.beta))
+    limits = (JointLimits(s.alpha, s.beta),)
     dt = s.qp_dt
     qds = [qd for _, _, qd, _ in demo.inputs]
     clock = time.perf_counter_ns

@@ -155,7 +155,7 @@ class LoopSettings(Settings):
     section = "loop"
 
     sim_dt: float = number(0.001, lo=1e-4, hi=0.01, unit="s")
-    bridge_period: float = number(0.008, lo=0.0, hi=0.008, lo_open=True, unit="s")
+    bridge_period: float = number(0.002, lo=0.0, hi=0.008, lo_open=True, unit="s")
     tracker_period: float = number(0.0, lo=0.0, hi=0.1, unit="s (0: every optimizer cycle)")
 
 
@@ -175,10 +175,10 @@ PAPER_CONTROLLER = ControllerSettings(
     feedforward=False,
     governor=False,
 )
-PAPER_LOOP = LoopSettings(sim_dt=0.001, bridge_period=0.008, tracker_period=0.04)
+PAPER_LOOP = LoopSettings(bridge_period=0.008, tracker_period=0.04)
 
 DEFAULT_CONTROLLER = ControllerSettings()
-DEFAULT_LOOP = LoopSettings(sim_dt=0.001, bridge_period=0.002, tracker_period=0.0)
+DEFAULT_LOOP = LoopSettings()
 
 
 def preset(name: str) -> tuple[ControllerSettings, LoopSettings]:

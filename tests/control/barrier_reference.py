@@ -131,6 +131,6 @@ def reference_rows(barrier: CapsuleBarrier, kin: RobotKinematics, human: HumanSt
         B = np.full(len(links), np.nan)
         violated = np.zeros(len(links), dtype=bool)
     return BarrierRows(
-        links, A, upper, g.h, g.hd, B, j.astype(np.int64), x_c, x_h, violated, p.ds,
-        barrier.row_names,
+        links, A, upper, g.h, g.hd, B, j.astype(np.int64), x_c, x_h, violated,
+        int(violated.sum()), p.ds, barrier.row_names,
     )  # fmt: skip

@@ -15,6 +15,7 @@ from barrier_reference import (
     reference_rows,
 )
 
+from assertions import assert_close
 from hrcsafe.control.barriers import (
     ExponentialBarrier,
     PaperBarrier,
@@ -232,18 +233,6 @@ def test_no_valid_human_capsule_gives_no_rows(ur5: RobotModel) -> None:
     assert rows.n == 0
 
 
-TOL = 1e-9
-
-
-def _close(a: np.ndarray, b: np.ndarray, tol: float = TOL) -> None:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape
-    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
-    np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
-    fin = np.isfinite(a)
-    np.testing.assert_allclose(a[fin], b[fin], rtol=tol, atol=tol)
-
-
 def _random_person(rng: np.random.Generator, near: np.ndarray, invalid: int = 0) -> HumanState:
     J = default_skeleton().n_joints
     pos = near + rng.normal(0, 0.25, (J, 3))
@@ -279,11 +268,11 @@ def test_compiled_rows_match_the_reference_form(ur5: RobotModel, barrier: str, p
         got, want = b.rows(kin, human), reference_rows(b, kin, human)
         for name in got._fields:
             g, w = getattr(got, name), getattr(want, name)
-            if name == "names":
+            if name in ("names", "n_violated", "ds"):
                 assert g == w
             else:
-                _close(g, w)
-        _close(got.distance, want.distance)
+                assert_close(g, w)
+        assert_close(got.distance, want.distance)
 
 
 def test_several_people_take_the_closest_capsule_of_anybody(ur5: RobotModel) -> None:

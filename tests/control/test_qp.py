@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrcsafe.control.limits import AccelerationLimit, VelocityLimit
+from hrcsafe.control.limits import AccelerationLimit, JointLimits, VelocityLimit
 from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost, joint_cost
 from hrcsafe.control.solver import make_solver
 from hrcsafe.errors import SolverError
@@ -95,6 +95,19 @@ def test_joint_bounds_match_eq17() -> None:
     lb, ub = joint_bounds(qd, alpha=10.0, beta=3.0, dt=0.01)
     np.testing.assert_allclose(lb, [-10.0, -10.0, -5.0])
     np.testing.assert_allclose(ub, [10.0, 5.0, 10.0])
+
+
+def test_the_joint_limits_object_is_the_two_limits_intersected() -> None:
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        qd = rng.uniform(-4.0, 4.0, 6)
+        alpha, beta, dt = rng.uniform(1, 20), rng.uniform(0.5, 3.5), rng.uniform(1e-3, 0.05)
+        lb, ub = JointLimits(alpha, beta).bounds(qd, dt)
+        want = joint_bounds(qd, alpha, beta, dt)
+        np.testing.assert_array_equal(lb, want[0])
+        np.testing.assert_array_equal(ub, want[1])
+        np.testing.assert_array_equal(lb, np.maximum(-alpha, (-beta - qd) / dt))  # eq. 17
+        np.testing.assert_array_equal(ub, np.minimum(alpha, (beta - qd) / dt))
 
 
 def test_joint_cost_tracks_a_joint_acceleration() -> None:

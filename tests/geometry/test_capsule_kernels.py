@@ -7,18 +7,8 @@ import capsule_reference as R
 import numpy as np
 import pytest
 
+from assertions import assert_close
 from hrcsafe.geometry import capsules as C
-
-TOL = 1e-9
-
-
-def _close(a: np.ndarray, b: np.ndarray, tol: float = TOL) -> None:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape
-    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
-    np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
-    fin = np.isfinite(a)
-    np.testing.assert_allclose(a[fin], b[fin], rtol=tol, atol=tol)
 
 
 def _unique(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
@@ -74,11 +64,11 @@ def test_capsule_pairs_match_the_reference_including_degenerate_cases() -> None:
         ha[~valid] = np.nan  # invalid capsules may hold anything
         got = C.capsule_pair_distances(ra, rb, rr, ha, hb, hr, valid)
         want = R.capsule_pairs(ra, rb, rr, ha, hb, hr, valid)
-        _close(got.distance, want[0])
-        _close(got.normal, want[5])
+        assert_close(got.distance, want[0])
+        assert_close(got.normal, want[5])
         unique = _unique((rb - ra)[:, None], (hb - ha)[None]) | ~valid
         for g, w in zip(got[1:5], want[1:5], strict=True):
-            _close(g[unique], w[unique])
+            assert_close(g[unique], w[unique])
 
 
 def test_capsule_pair_normal_fallbacks_match_the_reference_exactly() -> None:
@@ -92,7 +82,7 @@ def test_capsule_pair_normal_fallbacks_match_the_reference_exactly() -> None:
     got = C.capsule_pair_distances(ra, rb, rr, ha, hb, hr)
     want = R.capsule_pairs(ra, rb, rr, ha, hb, hr)
     for g, w in zip(got, want, strict=True):
-        _close(g, w)
+        assert_close(g, w)
     for i in range(4):  # the coincident pairs
         np.testing.assert_allclose(got.distance[i, i], -0.15, rtol=0, atol=1e-15)
         np.testing.assert_allclose(got.normal[i, i], want[5][i, i], rtol=0, atol=1e-15)
@@ -112,7 +102,7 @@ def test_min_capsule_distances_match_the_reference() -> None:
     ha[~valid] = np.nan
     got = C.min_capsule_distances(ra, rb, rr, ha, hb, hr, valid)
     want = R.min_capsule_distances(ra, rb, rr, ha, hb, hr, valid)
-    _close(got[0], want[0])
+    assert_close(got[0], want[0])
     for g, w in zip(got[1:], want[1:], strict=True):
         np.testing.assert_array_equal(g, w)
     assert got[0][3] == np.inf and got[1][3] == got[2][3] == -1
@@ -146,9 +136,9 @@ def test_segment_segment_matches_the_reference_including_degenerate_cases() -> N
     for args in ((p0, p1, q0, q1), (q0, q1, p0, p1)):
         got = C.closest_points_segment_segment(*args)
         want = R.closest_points_segment_segment(*args)
-        _close(got.distance, want[4])
+        assert_close(got.distance, want[4])
         for g, w in zip(got[:4], want[:4], strict=True):
-            _close(g[unique], w[unique])
+            assert_close(g[unique], w[unique])
 
 
 @pytest.mark.parametrize(
@@ -166,7 +156,7 @@ def test_segment_segment_broadcasts_as_the_reference(shapes) -> None:
     got = C.closest_points_segment_segment(*args)
     for g, w in zip(got, R.closest_points_segment_segment(*args), strict=True):
         assert np.shape(g) == np.shape(w)
-        _close(g, w)
+        assert_close(g, w)
 
 
 def test_point_segment_matches_the_reference() -> None:
@@ -178,7 +168,7 @@ def test_point_segment_matches_the_reference() -> None:
     x[120:140] = a[120:140] + 0.3 * (b[120:140] - a[120:140])  # on the segment
     got = C.closest_point_on_segment(x, a, b)
     for g, w in zip(got, R.closest_point_on_segment(x, a, b), strict=True):
-        _close(g, w)
+        assert_close(g, w)
     np.testing.assert_array_equal(got.t[:40], 0.0)
     np.testing.assert_array_equal(got.point[:40], a[:40])
     np.testing.assert_array_equal(got.t[40:80], 0.0)
@@ -188,5 +178,5 @@ def test_point_segment_matches_the_reference() -> None:
     r = rng.uniform(0.0, 0.3, 4)
     got = C.closest_point_on_segment(xs, ab[0], ab[1])
     for g, w in zip(got, R.closest_point_on_segment(xs, ab[0], ab[1]), strict=True):
-        _close(g, w)
-    _close(C.point_capsule_distance(xs, ab[0], ab[1], r), got.distance - r)
+        assert_close(g, w)
+    assert_close(C.point_capsule_distance(xs, ab[0], ab[1], r), got.distance - r)

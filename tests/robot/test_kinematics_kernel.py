@@ -6,18 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from assertions import assert_close
 from hrcsafe.robot.model import RobotModel
-
-TOL = 1e-9
-
-
-def _close(a: np.ndarray, b: np.ndarray, tol: float = TOL) -> None:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape
-    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
-    np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
-    fin = np.isfinite(a)
-    np.testing.assert_allclose(a[fin], b[fin], rtol=tol, atol=tol)
 
 
 def _reference_kinematics(robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> dict:
@@ -58,13 +48,13 @@ def test_kinematics_match_pinocchio_accessors(name: str, request) -> None:
         q, qd = rng.uniform(-2, 2, robot.nv), rng.uniform(-2, 2, robot.nv)
         kin = robot.kinematics(q, qd)
         for key, want in _reference_kinematics(robot, q, qd).items():
-            _close(getattr(kin, key), want)
+            assert_close(getattr(kin, key), want)
         a, b = robot.capsules_at(q)
-        _close(a, kin.capsule_a)
-        _close(b, kin.capsule_b)
+        assert_close(a, kin.capsule_a)
+        assert_close(b, kin.capsule_b)
     many = robot.capsules_at_many(np.stack([q, qd]))
-    _close(many[0][0], robot.capsules_at(q)[0])
-    _close(many[1][1], robot.capsules_at(qd)[1])
+    assert_close(many[0][0], robot.capsules_at(q)[0])
+    assert_close(many[1][1], robot.capsules_at(qd)[1])
 
 
 def test_copied_and_unpickled_models_read_their_own_pinocchio_data(ur5: RobotModel) -> None:
@@ -78,4 +68,29 @@ def test_copied_and_unpickled_models_read_their_own_pinocchio_data(ur5: RobotMod
         ur5.kinematics(-q, qd)  # the original elsewhere
         got = other.kinematics(q, qd)
         for key, want in _reference_kinematics(other, q, qd).items():
-            _close(getattr(got, key), want)
+            assert_close(getattr(got, key), want)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_the_zero_copy_views_hold_and_the_copying_path_agrees(name: str, request) -> None:
+    """The kernel reads Pinocchio's joint placements, velocities and accelerations straight
+    from its memory (about 7x faster than the accessors, docs/performance.md); the layout it
+    assumes is checked against the accessors when a model is loaded.  Guard: the check passes
+    with the installed Pinocchio, and the copying fallback (used when it does not) gives the
+    same numbers."""
+    from hrcsafe.robot.model import _PinocchioViews
+
+    robot: RobotModel = request.getfixturevalue(name)
+    assert robot._views.zero_copy, "Pinocchio's memory layout changed: the kernel copies now"
+    copying = RobotModel(robot.model, robot.capsules, robot.ee_frame, robot.name)
+    views = copying._views
+    views._placements = views._velocities = views._accelerations = None
+    views.zero_copy = False
+    assert isinstance(views, _PinocchioViews)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q, qd = rng.uniform(-2, 2, robot.nv), rng.uniform(-2, 2, robot.nv)
+        fast, slow = robot.kinematics(q, qd), copying.kinematics(q, qd)
+        for key in fast._fields:
+            np.testing.assert_array_equal(getattr(fast, key), getattr(slow, key))
+        np.testing.assert_array_equal(robot.capsules_at(q)[0], copying.capsules_at(q)[0])

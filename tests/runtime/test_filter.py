@@ -3,6 +3,8 @@ external nominal commands."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -49,6 +51,11 @@ class _Controller:
 
     def step(self, t, q, qd, human):
         return self.filter.step(t, q, qd, human, self.tracker)
+
+
+def _moving(person: HumanState, velocity: np.ndarray) -> HumanState:
+    """``person`` with every joint moving at ``velocity`` [m/s]."""
+    return dataclasses.replace(person, velocities=np.tile(velocity, (person.n_joints, 1)))
 
 
 def _controller(ur5: RobotModel, **over) -> tuple[_Controller, np.ndarray]:
@@ -146,17 +153,7 @@ def test_barrier_row_binds_when_the_person_is_close(ur5: RobotModel) -> None:
     kin = ur5.kinematics(q0, np.zeros(6))
     # person right in front of the tool, approaching fast
     near = _person(kin.capsule_b[5] + np.array([0.0, 0.22, -0.3]))
-    moving = HumanState(
-        0.0,
-        True,
-        near.positions,
-        np.tile([0.0, -1.0, 0.0], (17, 1)),
-        near.accelerations,
-        near.quaternions,
-        near.omega,
-        near.alpha,
-        near.joint_valid,
-    )
+    moving = _moving(near, np.array([0.0, -1.0, 0.0]))
     qd = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     out = c.step(0.0, q0, qd, moving)
     assert len(out.rows) == 1 and out.rows[0].n == 6
@@ -188,17 +185,7 @@ def test_an_external_joint_velocity_command_is_followed_and_filtered(ur5: RobotM
     # a person in front of the tool moving toward it: the row binds, the command changes
     kin = ur5.kinematics(q0, qd_des)
     near = _person(kin.capsule_b[5] + np.array([0.0, 0.18, -0.3]))
-    moving = HumanState(
-        0.0,
-        True,
-        near.positions,
-        np.tile([0.0, -1.0, 0.0], (17, 1)),
-        near.accelerations,
-        near.quaternions,
-        near.omega,
-        near.alpha,
-        near.joint_valid,
-    )
+    moving = _moving(near, np.array([0.0, -1.0, 0.0]))
     free = filt.step(0.0, q0, qd_des, far, JointVelocity(qd_des))
     held = filt.step(0.0, q0, qd_des, moving, JointVelocity(qd_des))
     assert held.mode in ("qp", "fallback")

@@ -56,6 +56,7 @@ def test_removing_the_barrier_rows_brings_the_contact_back(demo, monkeypatch) ->
             control_point=r.control_point[:0],
             human_point=r.human_point[:0],
             violated=r.violated[:0],
+            n_violated=0,
             names=(),
         )
 

@@ -16,6 +16,7 @@ from filter_reference import (
     lkf_predict,
 )
 
+from assertions import assert_close
 from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.tracking import _kernels, lkf, qekf
@@ -24,17 +25,6 @@ from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import LkfSettings
 from hrcsafe.tracking.qekf import EkfSettings
 from hrcsafe.tracking.settings import FusionCamera, GateSettings, ProcessSettings
-
-TOL = 1e-9
-
-
-def _close(a: np.ndarray, b: np.ndarray, tol: float = TOL) -> None:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape
-    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
-    np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
-    fin = np.isfinite(a)
-    np.testing.assert_allclose(a[fin], b[fin], rtol=tol, atol=tol)
 
 
 def _spd(rng: np.random.Generator, b: int, n: int, scale: float = 1.0) -> np.ndarray:
@@ -60,8 +50,8 @@ def test_lkf_predict_kernel_matches_the_reference(model: str) -> None:
     T = np.empty((9, 9))
     for i in range(b):
         _kernels._lkf_predict(x[i], P[i], dt[i], s.q_rate, model == "white_jerk", s.jerk_psd, T)
-    _close(x, xr)
-    _close(P, Pr)
+    assert_close(x, xr)
+    assert_close(P, Pr)
 
 
 @pytest.mark.parametrize("w_scale", [0.0, 1e-5, 2.0, 5.0], ids=["zero", "small", "mid", "large"])
@@ -81,8 +71,8 @@ def test_ekf_predict_kernel_matches_the_reference(w_scale: float) -> None:
     work = (np.empty(4), np.empty((4, 3)), np.empty((4, 4)), np.empty((4, 10)), np.empty((10, 10)))
     for i in range(b):
         _kernels._ekf_predict(x[i], P[i], dt[i], s.q_rate, *work)
-    _close(x, xr)
-    _close(P, Pr)
+    assert_close(x, xr)
+    assert_close(P, Pr)
 
 
 @pytest.mark.parametrize(("n", "m"), [(9, 3), (10, 4)])
@@ -99,10 +89,10 @@ def test_joseph_kernel_matches_the_reference(n: int, m: int) -> None:
     for i in range(b):
         S_inv_k, W = np.empty((m, m)), np.empty((m, m))
         _kernels._inverse(P[i, :m, :m] + R, S_inv_k, W, m)
-        _close(S_inv_k, S_inv[i])
+        assert_close(S_inv_k, S_inv[i])
         _kernels._joseph(x[i], P[i], r[i], S_inv_k, R, K, KR, T, n, m)
-    _close(x, xr)
-    _close(P, Pr)
+    assert_close(x, xr)
+    assert_close(P, Pr)
 
 
 class ReferenceBank(TrackerBank):
@@ -159,18 +149,18 @@ def test_tracker_bank_kernel_matches_the_reference(model: str) -> None:
         frame = SkeletonFrame(cam, t + late, p, qq, valid)
         ra, rb = a.process_or_drop(frame), b.process_or_drop(frame)
         assert tuple(ra) == tuple(rb)
-        _close(a._state.buf, b._state.buf)
+        assert_close(a._state.buf, b._state.buf)
         est = a.estimate(t + 0.02)
         s = a._state
         dt = t + 0.02 - s.t_f
         xl, xe = lkf_extrapolate(s.lx, dt), ekf_extrapolate(s.ex, dt)
         jv = est.joint_valid
-        _close(est.positions[jv], xl[jv, 0:3])
-        _close(est.velocities[jv], xl[jv, 3:6])
-        _close(est.accelerations[jv], xl[jv, 6:9])
-        _close(est.quaternions[jv], xe[jv, 0:4])
-        _close(est.omega[jv], xe[jv, 4:7])
-        _close(est.alpha[jv], xe[jv, 7:10])
+        assert_close(est.positions[jv], xl[jv, 0:3])
+        assert_close(est.velocities[jv], xl[jv, 3:6])
+        assert_close(est.accelerations[jv], xl[jv, 6:9])
+        assert_close(est.quaternions[jv], xe[jv, 0:4])
+        assert_close(est.omega[jv], xe[jv, 4:7])
+        assert_close(est.alpha[jv], xe[jv, 7:10])
         np.testing.assert_array_equal(jv, (t + 0.02 - s.t_acc <= 0.2).all(axis=0))
     c = a.counters
     assert c == b.counters

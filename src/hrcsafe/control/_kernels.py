@@ -30,8 +30,8 @@ _I1 = int64[:]
 _B1 = boolean[:]
 _I32 = types.Array(types.int32, 1, "C")
 
-#: Outcomes of the barrier kernels.
-ROWS_OK, ROWS_NO_HUMAN, ROWS_NON_FINITE = 0, 1, 2
+#: Outcomes of the barrier kernel other than a count of violated rows (>= 0).
+ROWS_NO_HUMAN, ROWS_NON_FINITE = -1, -2
 #: Distance [m] below which the control point and the human point count as coincident (the
 #: normal of eq. 9 is then taken along the current offset, floored at this length).
 MIN_POINT_DISTANCE = 1e-9
@@ -262,8 +262,9 @@ def barrier_rows_kernel(
     eq. 8, eq. 22, eq. 7, eq. 9, then the paper's barrier (eqs. 10-13, 17) or the exponential
     one.
 
-    Returns :data:`ROWS_OK`, :data:`ROWS_NO_HUMAN` (no valid human capsule: nothing written)
-    or :data:`ROWS_NON_FINITE` (a robot or valid human coordinate is not finite).
+    Returns the number of violated rows (>= 0), :data:`ROWS_NO_HUMAN` (no valid human capsule:
+    nothing written) or :data:`ROWS_NON_FINITE` (a robot or valid human coordinate is not
+    finite).
     """
     any_valid = False
     for j in range(proximal.shape[0]):
@@ -272,6 +273,7 @@ def barrier_rows_kernel(
             break
     if not any_valid:
         return ROWS_NO_HUMAN
+    n_violated = 0
     for k in range(links.shape[0]):
         i = links[k]
         j, p, xh, finite = _closest_human_capsule(
@@ -299,16 +301,49 @@ def barrier_rows_kernel(
             A[k, c] = gain * (n[0] * jx + n[1] * jy + n[2] * jz)
         upper[k] = up
         violated[k] = bad
+        n_violated += bad
         h_out[k] = h
         hd_out[k] = hd
         barrier[k] = B
         human_capsule[k] = j
         control_point[k, 0], control_point[k, 1], control_point[k, 2] = p
         human_point[k, 0], human_point[k, 1], human_point[k, 2] = xh
-    return ROWS_OK
+    return n_violated
 
 
 # ---------------------------------------------------------------------- QP terms (eq. 17)
+
+
+@kernel(void(_R1, float64, float64, float64, _F1, _F1))
+def joint_bounds_kernel(qd, alpha, beta, dt, lb, ub):
+    """Both joint limits of eq. 17 at once: ``lb = max(-alpha, (-beta - qd) / dt)``,
+    ``ub = min(alpha, (beta - qd) / dt)`` (``nan`` propagates, as through
+    :func:`numpy.maximum`)."""
+    for a in range(qd.shape[0]):
+        lo = (-beta - qd[a]) / dt
+        hi = (beta - qd[a]) / dt
+        lb[a] = lo if (lo > -alpha or math.isnan(lo)) else -alpha
+        ub[a] = hi if (hi < alpha or math.isnan(hi)) else alpha
+
+
+@kernel(void(_R1, float64, float64, _F1, _F1))
+def velocity_bounds_kernel(qd, beta, dt, lb, ub):
+    """The velocity limit of eq. 17 on the accelerations:
+    ``lb = (-beta - qd) / dt``, ``ub = (beta - qd) / dt``."""
+    for a in range(qd.shape[0]):
+        lb[a] = (-beta - qd[a]) / dt
+        ub[a] = (beta - qd[a]) / dt
+
+
+@kernel(void(_R1, _R1, _R1, _R1, _F1, _F1))
+def intersect_bounds_kernel(lb1, ub1, lb2, ub2, lb, ub):
+    """The intersection of two boxes: ``lb = max(lb1, lb2)``, ``ub = min(ub1, ub2)``
+    (``nan`` propagates, as through :func:`numpy.maximum`)."""
+    for a in range(lb.shape[0]):
+        x, y = lb1[a], lb2[a]
+        lb[a] = x if (x > y or math.isnan(x)) else y
+        x, y = ub1[a], ub2[a]
+        ub[a] = x if (x < y or math.isnan(x)) else y
 
 
 @kernel(void(_R2, _R1, _R1, float64, _F2, _F1))

@@ -76,6 +76,8 @@ class BarrierRows(NamedTuple):
     violated : BoolArray, shape (n,)
         Rows that cannot be formed (paper barrier with :math:`h_i \\le 0`): the QP is then
         infeasible by definition (the paper's barrier cannot recover a violation).
+    n_violated : int
+        How many (the safety filter falls back when any barrier has one).
     ds : float
         :math:`D_s` [m] of these rows.
     names : tuple of str
@@ -92,6 +94,7 @@ class BarrierRows(NamedTuple):
     control_point: FloatArray
     human_point: FloatArray
     violated: BoolArray
+    n_violated: int
     ds: float
     names: tuple[str, ...]
 
@@ -184,7 +187,7 @@ class CapsuleBarrier:
         zi = np.zeros(0, dtype=np.int64)
         z3 = np.zeros((0, 3))
         return BarrierRows(
-            zi, np.zeros((0, nv)), z, z, z, z, zi, z3, z3, np.zeros(0, bool), self.ds, ()
+            zi, np.zeros((0, nv)), z, z, z, z, zi, z3, z3, np.zeros(0, bool), 0, self.ds, ()
         )
 
     def rows(self, kin: RobotKinematics, human: HumanState) -> BarrierRows:
@@ -200,22 +203,11 @@ class CapsuleBarrier:
         n, nv = links.shape[0], kin.qd.shape[0]
         prox, dist, r_human = self.capsule_tables(human.positions.shape[0])
         empty = np.empty
-        # positional: links, A, upper, h, hd, barrier, human_capsule, control_point,
-        # human_point, violated, ds, names
-        rows = BarrierRows(
-            links,
-            empty((n, nv)),
-            empty(n),
-            empty(n),
-            empty(n),
-            empty(n),
-            empty(n, dtype=np.int64),
-            empty((n, 3)),
-            empty((n, 3)),
-            empty(n, dtype=bool),
-            self.ds,
-            self.row_names,
-        )
+        A, upper = empty((n, nv)), empty(n)
+        h, hd, barrier = empty(n), empty(n), empty(n)
+        human_capsule = empty(n, dtype=np.int64)
+        control_point, human_point = empty((n, 3)), empty((n, 3))
+        violated = empty(n, dtype=bool)
         status = _kernels.barrier_rows_kernel(
             kin.capsule_a,
             kin.capsule_b,
@@ -239,18 +231,23 @@ class CapsuleBarrier:
             self._closest,
             self.paper,
             self.params,
-            rows.A,
-            rows.upper,
-            rows.h,
-            rows.hd,
-            rows.barrier,
-            rows.human_capsule,
-            rows.control_point,
-            rows.human_point,
-            rows.violated,
+            A,
+            upper,
+            h,
+            hd,
+            barrier,
+            human_capsule,
+            control_point,
+            human_point,
+            violated,
         )
-        if status == _kernels.ROWS_OK:
-            return rows
+        if status >= 0:
+            # positional: links, A, upper, h, hd, barrier, human_capsule, control_point,
+            # human_point, violated, n_violated, ds, names
+            return BarrierRows(
+                links, A, upper, h, hd, barrier, human_capsule, control_point, human_point,
+                violated, status, self.ds, self.row_names,
+            )  # fmt: skip
         if status == _kernels.ROWS_NO_HUMAN:
             return self.empty(nv)
         raise GeometryError("barrier rows: non-finite robot or human capsule coordinates")

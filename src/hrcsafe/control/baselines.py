@@ -241,11 +241,6 @@ class SpeedSeparationMonitor(SeparationScaling):
     name = "ssm"
     settings: SsmSettings
 
-    def __init__(
-        self, robot: RobotModel, skeleton: Skeleton, settings: SsmSettings, path_speed: float
-    ) -> None:
-        super().__init__(robot, skeleton, settings, path_speed)
-
     def _target(self, human: HumanState) -> float:
         d = self.separation
         if self.settings.measured_human_speed:
@@ -261,11 +256,6 @@ class SafetyZones(SeparationScaling):
 
     name = "zones"
     settings: ZoneSettings
-
-    def __init__(
-        self, robot: RobotModel, skeleton: Skeleton, settings: ZoneSettings, path_speed: float
-    ) -> None:
-        super().__init__(robot, skeleton, settings, path_speed)
 
     def _target(self, human: HumanState) -> float:
         return zone_scale(self.separation, self.settings)

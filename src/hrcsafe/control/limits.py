@@ -11,6 +11,8 @@ object with a ``bounds(qd, dt)`` method is a limit (:class:`JointLimit`).
     :math:`\\|\\dot q + \\ddot q\\,\\Delta t\\|_\\infty \\le \\beta`: when the current speed already
     exceeds ``beta`` by more than ``alpha * dt`` the intersection with the acceleration limit is
     empty (``lb > ub``), the QP is infeasible and the filter falls back.
+:class:`JointLimits`
+    Both, the joint limits of eq. 17, in one compiled call (the safety filter's default).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+
+from hrcsafe.control._kernels import joint_bounds_kernel, velocity_bounds_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -66,4 +70,29 @@ class VelocityLimit:
         self.beta = float(beta)
 
     def bounds(self, qd: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-        return (-self.beta - qd) / dt, (self.beta - qd) / dt
+        n = qd.shape[0]
+        lb, ub = np.empty(n), np.empty(n)
+        velocity_bounds_kernel(qd, self.beta, dt, lb, ub)
+        return lb, ub
+
+
+class JointLimits:
+    """The joint limits of eq. 17 together: :class:`AccelerationLimit` and
+    :class:`VelocityLimit` intersected, in one compiled call.
+
+    .. math::
+       \\max\\Big(-\\alpha, \\frac{-\\beta - \\dot q}{\\Delta t}\\Big) \\le \\ddot q \\le
+       \\min\\Big(\\alpha, \\frac{\\beta - \\dot q}{\\Delta t}\\Big)
+    """
+
+    name = "joints"
+
+    def __init__(self, alpha: float, beta: float) -> None:
+        self.alpha = float(alpha)
+        self.beta = float(beta)
+
+    def bounds(self, qd: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+        n = qd.shape[0]
+        lb, ub = np.empty(n), np.empty(n)
+        joint_bounds_kernel(qd, self.alpha, self.beta, dt, lb, ub)
+        return lb, ub

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.control._kernels import cartesian_cost_kernel
+from hrcsafe.control._kernels import cartesian_cost_kernel, intersect_bounds_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -129,7 +129,9 @@ def assemble(
     if bounds:
         lb, ub = bounds[0]
         for lo, hi in bounds[1:]:
-            lb, ub = np.maximum(lb, lo), np.minimum(ub, hi)
+            lb_, ub_ = np.empty(n), np.empty(n)
+            intersect_bounds_kernel(lb, ub, lo, hi, lb_, ub_)
+            lb, ub = lb_, ub_
     else:
         lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
     if len(rows) == 1:

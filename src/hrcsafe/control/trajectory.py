@@ -8,7 +8,7 @@ reference position, velocity and acceleration are continuous and the path starts
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,8 +20,7 @@ from hrcsafe.errors import ConfigError
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True, eq=False)
-class Reference:
+class Reference(NamedTuple):
     """The reference at one instant.
 
     Attributes

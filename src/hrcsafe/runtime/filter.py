@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from hrcsafe.control._kernels import human_is_finite
 from hrcsafe.control.barriers import Barrier, BarrierRows
 from hrcsafe.control.braking import brake_acceleration, fallback_acceleration
-from hrcsafe.control.limits import AccelerationLimit, JointLimit, VelocityLimit
+from hrcsafe.control.limits import JointLimit, JointLimits
 from hrcsafe.control.nominal import (
     CartesianAcceleration,
     JointAcceleration,
@@ -56,6 +56,9 @@ FloatArray = NDArray[np.float64]
 Mode = Literal["qp", "fallback", "brake"]
 
 log = logging.getLogger("hrcsafe.runtime")
+
+#: The nominal command types (a nominal that is none of them is a policy).
+_COMMANDS = (CartesianAcceleration, JointAcceleration, JointVelocity)
 
 
 class Command(NamedTuple):
@@ -109,8 +112,8 @@ class SafetyFilter:
         The barriers whose rows the QP keeps (none: the nominal controller alone, the
         ``none`` controller).
     limits : sequence of JointLimit, optional
-        The joint limits (default: :class:`AccelerationLimit` ``alpha`` and
-        :class:`VelocityLimit` ``beta``, eq. 17).
+        The joint limits (default: :class:`~hrcsafe.control.limits.JointLimits`, eq. 17's
+        acceleration bound ``alpha`` and velocity bound ``beta``).
     solver : str
         ``"daqp"`` or ``"qpsolvers:<backend>"``.
     """
@@ -130,9 +133,7 @@ class SafetyFilter:
         self.settings = settings
         self.barriers = tuple(barriers)
         self.limits = tuple(
-            limits
-            if limits is not None
-            else (AccelerationLimit(settings.alpha), VelocityLimit(settings.beta))
+            limits if limits is not None else (JointLimits(settings.alpha, settings.beta),)
         )
         self.solver = make_solver(solver)
         self.fallback_steps = 0
@@ -201,7 +202,7 @@ class SafetyFilter:
             human.alpha,
             human.joint_valid,
         )
-        if isinstance(nominal, CartesianAcceleration | JointAcceleration | JointVelocity):
+        if isinstance(nominal, _COMMANDS):
             command = nominal
         else:
             # the policy does not advance while the robot brakes for an unusable human state
@@ -225,7 +226,7 @@ class SafetyFilter:
                 kin,
                 (time.perf_counter_ns() - t0) / 1e3,
             )
-        rows = tuple(b.rows(kin, human) for b in self.barriers)
+        rows = tuple([b.rows(kin, human) for b in self.barriers])
         H, f = self._cost(command, kin)
         dt = s.qp_dt
         problem = assemble(
@@ -235,7 +236,7 @@ class SafetyFilter:
             [(r.A, r.upper, r.names if r.n else ()) for r in rows],
         )
         solution: QPSolution | None
-        violated = [r for r in rows if r.violated.any()]
+        violated = [r for r in rows if r.n_violated]
         if violated:
             solution = None
             reason = "barrier violated (h <= 0): " + ", ".join(
