@@ -296,7 +296,7 @@ def _cycle_records(
     for t, q, qd, h in demo.inputs:
         o = filt.step(t, q, qd, h, tracker)
         kin = o.kinematics
-        if o.problem is None or not isinstance(o.nominal, CartesianAcceleration):
+        if kin is None or o.problem is None or not isinstance(o.nominal, CartesianAcceleration):
             raise RuntimeError(f"the demo's cycle at t={t} s solved no Cartesian QP")
         out.append((kin.ee_jacobian, o.nominal.xdd, kin.ee_drift, o.problem))
     return out
@@ -341,8 +341,10 @@ def _time_qp_path(
     :meth:`DaqpSolver.solve` (checks included)."""
     s = demo.settings
     solver = DaqpSolver()
-    limits = (JointLimits(s.alpha, s.beta),)
+    r = demo.robot
+    limits = (JointLimits(s.alpha, np.minimum(s.beta, r.qd_limit), r.q_lower, r.q_upper),)
     dt = s.qp_dt
+    qs = [q for _, q, _, _ in demo.inputs]
     qds = [qd for _, _, qd, _ in demo.inputs]
     clock = time.perf_counter_ns
     samples = np.empty(n + warmup, dtype=np.int64)
@@ -352,7 +354,7 @@ def _time_qp_path(
             J, xdd, drift, p = records[i]
             t0 = clock()
             H, f = cartesian_cost(J, xdd, drift, s.damping)
-            bounds = [lim.bounds(qds[i], dt) for lim in limits]
+            bounds = [lim.bounds(qs[i], qds[i], dt) for lim in limits]
             solver.solve(assemble(H, f, bounds, [(p.A, p.upper, p.row_names)]))
             samples[k] = clock() - t0
     return samples[warmup:] / 1e3

@@ -1,8 +1,26 @@
 """The ``hrcsafe`` command line: a thin layer over the library.
 
-``--json`` prints exactly one JSON object on stdout and nothing else there; progress and logs go
-to stderr.  Errors of the package (:class:`~hrcsafe.errors.HrcsafeError`) are reported as one line
-on stderr with exit status 2.
+The contract of every command:
+
+* ``--json`` prints exactly one JSON object on stdout and nothing else there; progress and logs
+  go to stderr.
+* Errors of the package (:class:`~hrcsafe.errors.HrcsafeError`) and files that cannot be read or
+  written (``OSError``, ``UnicodeError``) are reported as one line on stderr,
+  ``hrcsafe: error: ...`` (``cannot write <path>: <reason>`` for the files of ``--out``), with
+  exit status 2.
+* Bad arguments are refused where they enter: the numeric ones by their argparse ``type``
+  (ranges :data:`MAX_RUNS`, :data:`MAX_WORKERS`, :data:`SEED_LIMIT`), with argparse's usage
+  error and exit status 2; combinations (``--address`` without ``--backend dask``) after parsing,
+  as a :class:`~hrcsafe.errors.ConfigError`.
+* Outputs: a command computes, then writes its files under ``--out``, then prints its summary
+  (the JSON object or the table).  When writing fails the summary is printed all the same, the
+  error follows as one line on stderr and the exit status is 2: a finished run is never lost to
+  an unwritable ``--out``, and when the summary appears the files it describes are complete.
+  ``campaign`` and ``validate-tracking`` write some files while they compute (the failing
+  variants, the figures), so they check first that ``--out`` can be written, before any work.
+* A bug (any other exception) gives exit status 1 and the line ``hrcsafe: internal error: <type>:
+  <message> (please report; run with -v for the traceback)``; ``-v`` adds the traceback.
+  Ctrl-C gives exit status 130 and the line ``hrcsafe: interrupted``.
 """
 
 from __future__ import annotations
@@ -10,11 +28,144 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
+import tempfile
+import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hrcsafe.errors import HrcsafeError
+from hrcsafe.errors import ConfigError, HrcsafeError, OutputError
+
+#: Largest ``campaign --runs``.
+MAX_RUNS = 100_000
+#: Largest ``campaign --workers``.
+MAX_WORKERS = 256
+#: Seeds are integers in ``[0, SEED_LIMIT)``.
+SEED_LIMIT = 2**32
+
+#: Exit statuses.
+EXIT_OK, EXIT_BUG, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+_log = logging.getLogger("hrcsafe.cli")
+
+
+def _error_path(exc: BaseException) -> str | None:
+    """The file named by an ``OSError`` (``None`` when it names none)."""
+    name = getattr(exc, "filename", None)
+    if isinstance(name, (str, bytes, os.PathLike)):
+        return os.fsdecode(name)
+    return None
+
+
+def _error_reason(exc: BaseException) -> str:
+    """What went wrong, without the file name (the messages name it first)."""
+    path = _error_path(exc)
+    if isinstance(exc, FileExistsError) and path and os.path.lexists(path):
+        if not os.path.isdir(path):
+            return "a file of that name exists (a folder is needed)"
+    strerror = getattr(exc, "strerror", None)
+    return _one_line(strerror if isinstance(strerror, str) and strerror else str(exc))
+
+
+def _output_error(exc: OSError | UnicodeError, out: Path) -> OutputError:
+    """The error for ``exc`` raised while writing under ``out``."""
+    return OutputError(_error_path(exc) or str(out), _error_reason(exc))
+
+
+def _one_line(text: object) -> str:
+    """``text`` on one line (messages of other libraries may span several)."""
+    return " ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _is_under(path: str, folder: str | None) -> bool:
+    if not folder:
+        return False
+    try:
+        return Path(os.path.abspath(path)).is_relative_to(os.path.abspath(folder))
+    except ValueError:
+        return False
+
+
+def _file_error_message(exc: OSError | UnicodeError, out: str | None) -> str:
+    """One line for an ``OSError`` or ``UnicodeError`` that escaped a command."""
+    path = _error_path(exc)
+    reason = _error_reason(exc)
+    if path is not None:
+        verb = "write" if _is_under(path, out) else "access"
+        return f"cannot {verb} {path}: {reason}"
+    if isinstance(exc, UnicodeError):
+        return f"text cannot be encoded or decoded: {reason}"
+    if isinstance(exc, BrokenPipeError):
+        return f"cannot write stdout: {reason} (its reader has gone)"
+    return reason
+
+
+def _check_writable(out: Path) -> None:
+    """Create ``out`` and check that a file can be written in it (before a long computation
+    that writes there)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        # the probe file's own name would only confuse: name the folder
+        path = str(out) if isinstance(exc, PermissionError) else _error_path(exc) or str(out)
+        raise OutputError(path, _error_reason(exc)) from exc
+
+
+def _finish(out: str | None, write: Callable[[Path], None], show: Callable[[], None]) -> int:
+    """Write a finished command's files under ``out`` (when given), then show its summary.
+
+    A failure while writing is held until the summary has been shown, then raised for
+    :func:`main` to report (an ``OSError`` or ``UnicodeError`` as :class:`OutputError`).
+    """
+    failure: Exception | None = None
+    if out:
+        try:
+            write(Path(out))
+        except (OSError, UnicodeError) as exc:
+            failure = _output_error(exc, Path(out))
+            failure.__cause__ = exc
+        except Exception as exc:
+            failure = exc
+    show()
+    if failure is not None:
+        raise failure
+    return EXIT_OK
+
+
+def _int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer in ``[lo, hi]``."""
+    expected = f"an integer from {lo} to {hi}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: expected {expected}")
+        return value
+
+    return parse
+
+
+def _out_dir(text: str) -> str:
+    """An argparse ``type``: a non-empty folder path."""
+    if not text.strip() or "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: expected a folder path")
+    return text
+
+
+def _address(text: str) -> str:
+    """An argparse ``type``: a Dask scheduler address (non-empty, no spaces)."""
+    if not text or any(c.isspace() for c in text) or "\0" in text:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is invalid: expected a Dask scheduler address (tcp://host:port)"
+        )
+    return text
 
 
 def _progress_factory(enabled: bool, label: str) -> Any:
@@ -58,16 +209,20 @@ def _run(args: argparse.Namespace, scenario_name: str) -> int:
     finally:
         if prog is not None:
             prog.stop()
-    if args.out:
+
+    def write(out: Path) -> None:
         from hrcsafe.report.output import write_run
 
-        files = write_run(Path(args.out), scenario, result)
-        _write_report(Path(args.out), scenario, {result.summary["controller"]: result}, [files])
-    if args.json:
-        print(json.dumps(result.summary, sort_keys=False))
-    else:
-        _print_summary(result.summary)
-    return 0
+        files = write_run(out, scenario, result)
+        _write_report(out, scenario, {result.summary["controller"]: result}, [files])
+
+    def show() -> None:
+        if args.json:
+            print(json.dumps(result.summary, sort_keys=False))
+        else:
+            _print_summary(result.summary)
+
+    return _finish(args.out, write, show)
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
@@ -111,22 +266,26 @@ def _compare(args: argparse.Namespace) -> int:
     finally:
         if prog is not None:
             prog.stop()
-    if args.out:
+
+    def write(out: Path) -> None:
         from hrcsafe.report.output import write_run
 
-        out = Path(args.out)
         written = [write_run(out, scenario, result, single=False) for result in runs.values()]
         (out / "comparison.json").write_text(
             json.dumps(comparison_summary(scenario, runs), indent=2)
         )
         _write_report(out, scenario, runs, written)
-    summary = comparison_summary(scenario, runs)
-    if args.json:
-        print(json.dumps(summary))
-        return 0
-    rows = [(key, [runs[n].summary.get(key) for n in names]) for key in COMPARE_KEYS]
-    _print_controller_table(f"hrcsafe compare: {scenario.name} (preset {args.preset})", names, rows)
-    return 0
+
+    def show() -> None:
+        if args.json:
+            print(json.dumps(comparison_summary(scenario, runs)))
+            return
+        rows = [(key, [runs[n].summary.get(key) for n in names]) for key in COMPARE_KEYS]
+        _print_controller_table(
+            f"hrcsafe compare: {scenario.name} (preset {args.preset})", names, rows
+        )
+
+    return _finish(args.out, write, show)
 
 
 def _print_controller_table(
@@ -164,8 +323,12 @@ def _campaign(args: argparse.Namespace) -> int:
     from hrcsafe.sim.compare import parse_controllers
     from hrcsafe.sim.scenario import load_scenario
 
+    _check_backend(args.backend, args.address)
     scenario = load_scenario(args.scenario)
     names = parse_controllers(args.controllers)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        _check_writable(out)
     progress = None
     prog = None
     if not args.quiet:
@@ -204,52 +367,80 @@ def _campaign(args: argparse.Namespace) -> int:
             perception=args.perception,
             backend=args.backend,
             address=args.address,
-            out_dir=Path(args.out) if args.out else None,
+            out_dir=out,
             progress=progress,
         )
     finally:
         if prog is not None:
             prog.stop()
-    if args.out:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        (Path(args.out) / "campaign.json").write_text(json.dumps(result, indent=2))
-    if args.json:
-        print(json.dumps(result))
-        return 0
-    keys = (
-        "runs",
-        "contact_runs",
-        "robot_caused_contact_runs",
-        "task_completion_rate",
-        "task_time_ratio_median",
-        "stopped_s_total",
-        "qp_failure_runs",
-    )
-    per = result["controllers"]
-    rows = [(key, [per[n][key] for n in names]) for key in keys]
-    rows += [
-        (f"min_separation_m {q}", [per[n]["min_separation_m"][q] for n in names])
-        for q in ("min", "p01", "median")
-    ]
-    _print_controller_table(
-        f"hrcsafe campaign: {scenario.name}, {args.runs} runs, seed {args.seed}", names, rows
-    )
-    return 0
+
+    def write(out: Path) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "campaign.json").write_text(json.dumps(result, indent=2))
+
+    def show() -> None:
+        if args.json:
+            print(json.dumps(result))
+            return
+        keys = (
+            "runs",
+            "contact_runs",
+            "robot_caused_contact_runs",
+            "task_completion_rate",
+            "task_time_ratio_median",
+            "stopped_s_total",
+            "qp_failure_runs",
+        )
+        per = result["controllers"]
+        rows = [(key, [per[n][key] for n in names]) for key in keys]
+        rows += [
+            (f"min_separation_m {q}", [per[n]["min_separation_m"][q] for n in names])
+            for q in ("min", "p01", "median")
+        ]
+        _print_controller_table(
+            f"hrcsafe campaign: {scenario.name}, {args.runs} runs, seed {args.seed}", names, rows
+        )
+
+    return _finish(args.out, write, show)
+
+
+def _check_backend(backend: str, address: str | None) -> None:
+    """``--address`` goes with ``--backend dask`` (and that needs an installed Dask)."""
+    if backend != "dask":
+        if address is not None:
+            raise ConfigError("address", address, "no address unless --backend dask")
+        return
+    if address is None:
+        raise ConfigError("address", address, "the scheduler address of a Dask cluster")
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        raise ConfigError(
+            "backend", backend, "an installed Dask (pip install 'hrcsafe[dask]')"
+        ) from None
 
 
 def _validate_tracking(args: argparse.Namespace) -> int:
     from hrcsafe.experiments.tracking_validation import tracking_experiments
 
     out = Path(args.out) if args.out else None
+    if out is not None:
+        _check_writable(out)
     if not args.quiet and sys.stderr.isatty():
         print("hrcsafe: running the Section 7.1 tracking experiments ...", file=sys.stderr)
     result = tracking_experiments(out, seed=args.seed, quick=args.quick)
-    if out is not None:
+
+    def write(out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "tracking.json").write_text(json.dumps(result, indent=2))
-    if args.json:
+
+    return _finish(args.out, write, lambda: _print_tracking(result, args.json))
+
+
+def _print_tracking(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
         print(json.dumps(result))
-        return 0
+        return
     from rich.console import Console
     from rich.table import Table
 
@@ -278,7 +469,6 @@ def _validate_tracking(args: argparse.Namespace) -> int:
     )
     occ = {k: x for k, x in result["occlusion"].items() if k not in ("figures", "settings")}
     Console().print_json(json.dumps(occ, default=str))
-    return 0
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -307,6 +497,17 @@ def _scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_verbose(p: argparse.ArgumentParser) -> None:
+    """``-v`` after the command too (``hrcsafe run demo -v``)."""
+    p.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=argparse.SUPPRESS,
+        help="log to stderr (-vv: debug), and show the traceback of an internal error",
+    )
+
+
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controller",
@@ -328,9 +529,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="human input: true capsules or the camera tracking chain "
         "(default: the scenario's tracking.mode)",
     )
-    p.add_argument("--out", default=None, help="directory for the run's data and figures")
+    p.add_argument(
+        "--out", default=None, type=_out_dir, help="directory for the run's data and figures"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_verbose(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -339,7 +543,14 @@ def build_parser() -> argparse.ArgumentParser:
         description="Safety barrier functions and multi-camera human tracking for robots "
         "sharing their workspace with people.",
     )
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="log to stderr")
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="log to stderr (-vv: debug), and show the traceback of an internal error",
+    )
+    seed = _int_in(0, SEED_LIMIT - 1)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help="the paper's Section 7.2 experiment in simulation")
     _add_run_options(p)
@@ -355,15 +566,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--preset", default="default", choices=["default", "paper"])
     p.add_argument("--perception", default=None, choices=["ground_truth", "cameras"])
-    p.add_argument("--out", default=None, help="directory for figures, data and report.html")
+    p.add_argument(
+        "--out", default=None, type=_out_dir, help="directory for figures, data and report.html"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_verbose(p)
     p = sub.add_parser("campaign", help="Monte Carlo safety campaign over randomised variants")
     p.add_argument("scenario")
-    p.add_argument("--runs", type=int, default=50, help="number of randomised variants")
+    p.add_argument(
+        "--runs",
+        type=_int_in(1, MAX_RUNS),
+        default=50,
+        help=f"number of randomised variants (1 to {MAX_RUNS})",
+    )
     p.add_argument("--controllers", default="cbf,ssm", help="comma-separated controllers")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (process backend)")
-    p.add_argument("--seed", type=int, default=0, help="campaign seed")
+    p.add_argument(
+        "--workers",
+        type=_int_in(1, MAX_WORKERS),
+        default=2,
+        help=f"worker processes (process backend, 1 to {MAX_WORKERS})",
+    )
+    p.add_argument("--seed", type=seed, default=0, help="campaign seed (0 to 2**32 - 1)")
     p.add_argument("--preset", default="default", choices=["default", "paper"])
     p.add_argument("--perception", default="cameras", choices=["ground_truth", "cameras"])
     p.add_argument(
@@ -372,29 +596,76 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["process", "dask"],
         help="local processes, or a Dask cluster (needs hrcsafe[dask] and --address)",
     )
-    p.add_argument("--address", default=None, help="Dask scheduler address (tcp://host:port)")
-    p.add_argument("--out", default=None, help="directory for campaign.json and failing runs")
+    p.add_argument(
+        "--address",
+        default=None,
+        type=_address,
+        help="Dask scheduler address (tcp://host:port; only with --backend dask)",
+    )
+    p.add_argument(
+        "--out", default=None, type=_out_dir, help="directory for campaign.json and failing runs"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_verbose(p)
     p = sub.add_parser(
         "validate-tracking",
         help="the paper's Section 7.1 tracking experiments (Puma 260, occlusion)",
     )
-    p.add_argument("--out", default=None, help="directory for the figures and tracking.json")
+    p.add_argument(
+        "--out", default=None, type=_out_dir, help="directory for the figures and tracking.json"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0, help="camera seed (0 to 2**32 - 1)")
     p.add_argument("--quick", action="store_true", help="a shortened sequence (for tests)")
     p.add_argument("--quiet", action="store_true")
+    _add_verbose(p)
     p = sub.add_parser("bench", help="benchmark the safety cycle, the tracker and the simulator")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quick", action="store_true", help="fewer cycles and shorter runs")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _add_verbose(p)
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
+    _add_verbose(p)
     return parser
 
 
+_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "demo": lambda args: _run(args, "demo"),
+    "run": lambda args: _run(args, args.scenario),
+    "compare": _compare,
+    "campaign": _campaign,
+    "validate-tracking": _validate_tracking,
+    "bench": _bench,
+    "scenarios": _scenarios,
+}
+
+
+def _say(line: str) -> None:
+    """One line on stderr (nothing when stderr itself is gone)."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def _silence_stdout() -> None:
+    """After a broken pipe on stdout: point it at devnull so that the interpreter's last flush
+    does not complain again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``hrcsafe`` command ``argv`` (default: ``sys.argv[1:]``); the exit status.
+
+    Bad arguments raise ``SystemExit(2)`` from argparse (after its usage message); every other
+    outcome is returned (module docstring).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     level = (
@@ -405,28 +676,35 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(
         level=level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s"
     )
-    if args.verbose == 0:
-        logging.getLogger("hrcsafe").setLevel(logging.ERROR)
+    logging.getLogger("hrcsafe").setLevel(logging.ERROR if args.verbose == 0 else level)
+    command = _COMMANDS.get(args.command)
+    if command is None:
+        parser.error(f"unknown command {args.command!r}")
     try:
-        if args.command == "demo":
-            return _run(args, "demo")
-        if args.command == "run":
-            return _run(args, args.scenario)
-        if args.command == "bench":
-            return _bench(args)
-        if args.command == "validate-tracking":
-            return _validate_tracking(args)
-        if args.command == "campaign":
-            return _campaign(args)
-        if args.command == "compare":
-            return _compare(args)
-        if args.command == "scenarios":
-            return _scenarios(args)
+        return command(args)
+    except KeyboardInterrupt:
+        _say("hrcsafe: interrupted")
+        return EXIT_INTERRUPTED
     except HrcsafeError as exc:
-        print(f"hrcsafe: error: {exc}", file=sys.stderr)
-        return 2
-    parser.error(f"unknown command {args.command!r}")
-    return 2
+        _log.debug("the error's traceback", exc_info=exc)
+        _say(f"hrcsafe: error: {_one_line(exc)}")
+        return EXIT_ERROR
+    except (OSError, UnicodeError) as exc:
+        if isinstance(exc, BrokenPipeError):
+            _silence_stdout()
+        _log.debug("the error's traceback", exc_info=exc)
+        _say(f"hrcsafe: error: {_file_error_message(exc, getattr(args, 'out', None))}")
+        return EXIT_ERROR
+    except Exception as exc:
+        if args.verbose:
+            try:
+                traceback.print_exception(exc, file=sys.stderr)
+            except (OSError, ValueError):
+                pass
+        message = _one_line(exc)
+        what = f"{type(exc).__name__}: {message}" if message else type(exc).__name__
+        _say(f"hrcsafe: internal error: {what} (please report; run with -v for the traceback)")
+        return EXIT_BUG
 
 
 if __name__ == "__main__":

@@ -149,3 +149,27 @@ class TrackingError(HrcsafeError):
 
 class SolverError(HrcsafeError):
     """The QP solver failed in a way that is not plain infeasibility (bad data, crash)."""
+
+
+class RobotConnectionError(HrcsafeError):
+    """The robot's interface failed or answered something unusable (a driver exception, a
+    refused command, a state that is not finite numbers); the robot was told to stop before
+    this was raised, and the cause is chained."""
+
+
+class OutputError(HrcsafeError):
+    """A file of ``--out`` could not be written (the computation itself had finished).
+
+    Attributes
+    ----------
+    path : str
+        The file or folder that could not be written.
+    reason : str
+        What the operating system said (``"Permission denied"``).
+    """
+
+    def __init__(self, path: str, reason: str) -> None:
+        self._init_args = (path, reason)
+        self.path = path
+        self.reason = reason
+        super().__init__(f"cannot write {path}: {reason}")

@@ -27,6 +27,7 @@ from hrcsafe.config import (
     choice,
     flag,
     from_table,
+    integer,
     number,
     numbers,
 )
@@ -80,12 +81,17 @@ class ControllerSettings(Settings):
     fallback_factor, fallback_period : float
         When the QP has no solution the commanded velocity is scaled by ``fallback_factor`` per
         ``fallback_period`` [s] (paper: 0.8 per 0.04 s), i.e. by
-        ``fallback_factor ** (period / fallback_period)`` per optimizer step.
+        ``fallback_factor ** (period / fallback_period)`` per optimizer step.  The pair must
+        leave at most 10 % of the speed after one second (the fallback brakes).
     stop_speed : float
         Joint speed [rad/s] below which a braking robot is considered stopped.
     max_deceleration : float
         Hard joint deceleration limit [rad/s^2] of the arm, used for emergency braking when the
-        human state is invalid (tracker timeout, NaN) and as a cap for the fallback.
+        human state is invalid (tracker timeout, NaN) and as a cap for the fallback.  At least
+        1 rad/s^2: the arm must stop in a bounded distance (3 rad/s stops within 4.5 rad).
+    max_human_age_s : float
+        Oldest human state [s] the filter acts on: a state whose ``stamp`` is older than this
+        at the cycle's time is stale, and the robot brakes.
     governor : bool
         Slow the reference's progress when the end effector lags behind it, so that a held-up
         robot resumes its path instead of chasing a reference that ran ahead.
@@ -120,6 +126,7 @@ class ControllerSettings(Settings):
     fallback_period: float = number(0.04, lo=0.0, hi=0.5, lo_open=True, unit="s")
     stop_speed: float = number(1e-3, lo=0.0, hi=0.1, lo_open=True, unit="rad/s")
     max_deceleration: float = number(15.0, lo=1.0, hi=1000.0, unit="rad/s^2")
+    max_human_age_s: float = number(0.3, lo=0.0, hi=1.0, lo_open=True, unit="s")
     governor: bool = flag(True)
     governor_error: float = number(0.3, lo=0.0, hi=10.0, lo_open=True, unit="m")
 
@@ -132,6 +139,23 @@ class ControllerSettings(Settings):
     def fallback_step_factor(self) -> float:
         """Velocity scale applied per optimizer step in the fallback: 0.8^(T / 0.04)."""
         return float(self.fallback_factor ** (self.period / self.fallback_period))
+
+    def check(self) -> None:
+        # the fallback must brake: at most 10 % of the speed left after one second
+        left = self.fallback_factor ** (1.0 / self.fallback_period)
+        if not left <= FALLBACK_LEFT_AFTER_1S:
+            raise ConfigError(
+                "controller.fallback_factor",
+                self.fallback_factor,
+                f"a factor per fallback_period = {self.fallback_period} s that leaves at most "
+                f"{FALLBACK_LEFT_AFTER_1S:.0%} of the speed after 1 s (this one leaves "
+                f"{left:.1%}): at most "
+                f"{FALLBACK_LEFT_AFTER_1S**self.fallback_period:.4g}",
+            )
+
+
+#: The fallback's largest speed fraction left after one second (``ControllerSettings.check``).
+FALLBACK_LEFT_AFTER_1S = 0.1
 
 
 @dataclass(frozen=True)
@@ -150,6 +174,14 @@ class LoopSettings(Settings):
     tracker_period : float
         Period at which the data fusion publishes a human state to the controller [s]
         (Table 1: 0.04 s). 0 means "every optimizer step".
+    watchdog_s : float
+        The robot's watchdog [s]: an arm that receives no command for this long stops by itself
+        (the simulated arm brakes at its stop deceleration; a UR arm through ur_rtde's
+        ``setWatchdog``).  At least twice the bridge period (one late tick is not a stall).
+    max_overruns : int
+        Consecutive safety cycles over their deadline (a filter cycle whose compute time, or
+        whose start's lateness, exceeds the optimizer period) after which the runtime stops
+        the robot; it resumes with the first cycle on time.
     """
 
     section = "loop"
@@ -157,6 +189,8 @@ class LoopSettings(Settings):
     sim_dt: float = number(0.001, lo=1e-4, hi=0.01, unit="s")
     bridge_period: float = number(0.002, lo=0.0, hi=0.008, lo_open=True, unit="s")
     tracker_period: float = number(0.0, lo=0.0, hi=0.1, unit="s (0: every optimizer cycle)")
+    watchdog_s: float = number(0.02, lo=0.004, hi=1.0, unit="s")
+    max_overruns: int = integer(3, lo=1, hi=1000)
 
 
 PAPER_CONTROLLER = ControllerSettings(
@@ -209,6 +243,12 @@ def check_rates(loop: LoopSettings, controller: ControllerSettings) -> None:
             "loop.bridge_period",
             loop.bridge_period,
             f"at most the optimizer period controller.period = {controller.period} s",
+        )
+    if not loop.watchdog_s >= 2.0 * loop.bridge_period - 1e-12:
+        raise ConfigError(
+            "loop.watchdog_s",
+            loop.watchdog_s,
+            f"at least twice the bridge period loop.bridge_period = {loop.bridge_period} s",
         )
 
 

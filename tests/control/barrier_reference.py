@@ -123,13 +123,13 @@ def reference_rows(barrier: CapsuleBarrier, kin: RobotKinematics, human: HumanSt
         dB_dhd = np.einsum("ki,ki->k", a_b, g.normal)
         A = dB_dhd[:, None] * Jn
         upper = p.gamma / B - b_b - dB_dhd * drift_n
-        violated = ~np.isfinite(upper)
-        upper = np.where(violated, -np.inf, upper)
     else:
         _, e = hocbf_cartesian_terms(g, p.k0, p.k1)
         A, upper = -Jn, drift_n + e
         B = np.full(len(links), np.nan)
-        violated = np.zeros(len(links), dtype=bool)
+    # a row that is not finite cannot be met: violated (the filter falls back)
+    violated = ~(np.isfinite(upper) & np.isfinite(A).all(axis=1))
+    upper = np.where(violated, -np.inf, upper)
     return BarrierRows(
         links, A, upper, g.h, g.hd, B, j.astype(np.int64), x_c, x_h, violated,
         int(violated.sum()), p.ds, barrier.row_names,

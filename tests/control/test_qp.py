@@ -16,7 +16,10 @@ def joint_bounds(qd: np.ndarray, alpha: float, beta: float, dt: float):
     p = assemble(
         np.eye(len(qd)),
         np.zeros(len(qd)),
-        [AccelerationLimit(alpha).bounds(qd, dt), VelocityLimit(beta).bounds(qd, dt)],
+        [
+            AccelerationLimit(alpha).bounds(np.zeros_like(qd), qd, dt),
+            VelocityLimit(beta).bounds(np.zeros_like(qd), qd, dt),
+        ],
     )
     return p.lb, p.ub
 
@@ -102,7 +105,7 @@ def test_the_joint_limits_object_is_the_two_limits_intersected() -> None:
     for _ in range(50):
         qd = rng.uniform(-4.0, 4.0, 6)
         alpha, beta, dt = rng.uniform(1, 20), rng.uniform(0.5, 3.5), rng.uniform(1e-3, 0.05)
-        lb, ub = JointLimits(alpha, beta).bounds(qd, dt)
+        lb, ub = JointLimits(alpha, beta).bounds(np.zeros(6), qd, dt)
         want = joint_bounds(qd, alpha, beta, dt)
         np.testing.assert_array_equal(lb, want[0])
         np.testing.assert_array_equal(ub, want[1])

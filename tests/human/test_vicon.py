@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -13,10 +14,18 @@ from scipy.spatial.transform import Rotation
 from hrcsafe.errors import ConfigError, RecordingFormatError
 from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.bones import bone_lengths
+from hrcsafe.human.motion import SampledMotion
 from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.human.vicon import (
     DATA_DIR_ENV,
     HAND_TIP_OFFSET,
+    MAX_FRAME_GAP_S,
+    MAX_POSITION_MM,
+    MAX_RATE_HZ,
+    MAX_ROTATION_RAD,
+    MIN_DATA_ROWS,
+    MIN_RATE_HZ,
+    MIN_TRACKED_ROWS,
     SEGMENTS,
     RecordingRegistry,
     ViconRecording,
@@ -172,7 +181,7 @@ def test_registry_from_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     reg = RecordingRegistry.discover()
     assert reg.root == (tmp_path / "vicon-hrc").resolve()
     assert reg.names == ("Demo-0",)
-    assert reg.load("Demo-0").n_frames == 4
+    assert reg.load("Demo-0").n_frames == 6
     with pytest.raises(ConfigError, match="Demo-0"):
         reg.path("Nope-0")
     monkeypatch.setenv(DATA_DIR_ENV, str(tmp_path / "missing"))
@@ -184,19 +193,27 @@ def test_registry_from_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPat
 # ---- malformed files --------------------------------------------------------------------
 
 
-def csv_text(rows: int = 4, empty: tuple[int, str] | None = None) -> str:
-    """A small valid export: the header of the real files and ``rows`` frames."""
+def csv_text(
+    rows: int = 6,
+    empty: tuple[int, str] | None = None,
+    frames: list[int] | None = None,
+    rate: str = "100",
+    blank_rows: tuple[int, ...] = (),
+) -> str:
+    """A small valid export: the header of the real files and ``rows`` frames (numbered
+    ``frames``, default 1, 2, ...; rows ``blank_rows`` with every segment empty)."""
     head = ",,"
     for s in SEGMENTS:
         head += f"Global Angle {s}:{s},,,,,,"
     names = "Frame,Sub Frame" + ",RX,RY,RZ,TX,TY,TZ" * 9
     units = ",," + ",".join(["rad,rad,rad,mm,mm,mm"] * 9)
-    lines = ["\ufeffObjects", "100", head, names, units]
+    lines = ["\ufeffObjects", rate, head, names, units]
     rng = np.random.default_rng(0)
-    for k in range(rows):
-        cells = [str(k + 1), "0"]
+    numbers = frames if frames is not None else list(range(1, rows + 1))
+    for k, frame in enumerate(numbers):
+        cells = [str(frame), "0"]
         for s in SEGMENTS:
-            blank = empty is not None and empty == (k, s)
+            blank = (empty is not None and empty == (k, s)) or k in blank_rows
             vals = [*rng.uniform(-1, 1, 3), *rng.uniform(-1000, 1000, 3)]
             cells += ["" if blank else f"{v:.6f}" for v in vals]
         lines.append(",".join(cells))
@@ -210,12 +227,13 @@ def write(tmp_path: Path, text: str, name: str = "Bad-0.csv") -> Path:
 
 
 def test_small_valid_file(tmp_path: Path) -> None:
-    p = write(tmp_path, csv_text(rows=5, empty=(2, "left_hand")), "Good-0.csv")
+    p = write(tmp_path, csv_text(rows=7, empty=(5, "left_hand")), "Good-0.csv")
     (tmp_path / "Good-0.info.json").write_text(json.dumps({"scale": 1.0}))
     rec = read_vicon_csv(p)
-    assert rec.n_frames == 5 and rec.gap_rows == 1 and rec.meta["scale"] == 1.0
-    np.testing.assert_allclose(rec.times, [0.0, 0.01, 0.02, 0.03, 0.04])
-    assert not rec.valid[2, J("l_wrist")] and rec.valid[3, J("l_wrist")]
+    assert rec.n_frames == 7 and rec.gap_rows == 1 and rec.meta["scale"] == 1.0
+    np.testing.assert_allclose(rec.times, [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06])
+    assert not rec.valid[5, J("l_wrist")] and rec.valid[6, J("l_wrist")]
+    assert rec.frame_gaps.size == 0 and rec.missing_frames == 0
     assert np.abs(rec.positions[rec.valid]).max() <= 1.0 + HAND_TIP_OFFSET  # mm -> m
 
 
@@ -277,3 +295,269 @@ def test_blank_line_inside_data_and_missing_file(tmp_path: Path) -> None:
     (tmp_path / "Bad-0.info.json").write_text("{not json")
     with pytest.raises(RecordingFormatError, match="info"):
         read_vicon_csv(write(tmp_path, csv_text()))
+
+
+# ---- refusing or handling malformed input (one test per hole of the review) ---------------
+
+
+def _lines_without(text: str, rows: range) -> str:
+    """``text`` without the data rows ``rows`` (0-based; data row k is line k + 6)."""
+    lines = text.split("\n")
+    return "\n".join(line for i, line in enumerate(lines) if i - 5 not in rows)
+
+
+def test_cells_outside_the_physical_range_raise(tmp_path: Path) -> None:
+    # 1e9 mm would move the person at 500 km/s: refused, naming the line and the column
+    with pytest.raises(RecordingFormatError, match="MAX_POSITION_MM") as err:
+        read_vicon_csv(write(tmp_path, _set_cell(csv_text(), 8, 5, "1e9")))
+    assert err.value.line == 8 and "column 6 (collar TX)" in str(err.value)
+    assert MAX_POSITION_MM == 1e5  # 100 m
+    for bad in (f"{-MAX_POSITION_MM * 1.0001:.1f}", "1e300"):
+        with pytest.raises(RecordingFormatError, match=r"column 13 \(head TY\)") as err:
+            read_vicon_csv(write(tmp_path, _set_cell(csv_text(), 7, 12, bad)))
+        assert err.value.line == 7
+    # the rotations are angles [rad]: two full turns at most
+    with pytest.raises(RecordingFormatError, match="MAX_ROTATION_RAD") as err:
+        read_vicon_csv(write(tmp_path, _set_cell(csv_text(), 9, 2, "13.0")))
+    assert err.value.line == 9 and "column 3 (collar RX)" in str(err.value)
+    with pytest.raises(RecordingFormatError, match="frame number") as err:
+        read_vicon_csv(write(tmp_path, _set_cell(csv_text(), 6, 0, "-1")))
+    assert err.value.line == 6
+    # the limits themselves are accepted
+    text = _set_cell(_set_cell(csv_text(), 8, 5, f"{MAX_POSITION_MM:.1f}"), 9, 2, "-12.5")
+    rec = read_vicon_csv(write(tmp_path, text))
+    assert rec.positions[2, J("neck"), 0] == MAX_POSITION_MM / 1000.0
+    assert rec.raw_rotations[3, 0, 0] == -12.5 and 12.5 < MAX_ROTATION_RAD
+
+
+def test_a_frame_jump_is_a_gap_of_the_motion(tmp_path: Path) -> None:
+    """Frames 11..60 missing: the recording keeps the 20 rows of the file and the motion has
+    exactly the gap that 50 rows of empty cells give: every joint invalid, nothing bridged."""
+    full = csv_text(rows=70, blank_rows=tuple(range(10, 60)))
+    jump = _lines_without(full, range(10, 60))
+    rec = read_vicon_csv(write(tmp_path, jump, "Jump-0.csv"))
+    ref = read_vicon_csv(write(tmp_path, full, "Empty-0.csv"))
+    assert rec.n_frames == 20 and rec.frames[9:11].tolist() == [10, 61]
+    assert rec.frame_gaps.tolist() == [9] and rec.missing_frames == 50
+    assert rec.gap_rows == 0 and ref.gap_rows == 50  # no row of the file has an empty cell
+    assert (np.diff(rec.times) > 0).all() and rec.times[10] == pytest.approx(0.6)
+    times, positions, valid = rec.motion_samples()
+    assert times.tolist() == [*rec.times[:10], 0.1, *rec.times[10:]]
+    assert not valid[10].any() and np.isnan(positions[10]).all()
+
+    m, m_ref = rec.motion(), ref.motion()
+    ts = np.linspace(-0.05, 0.75, 801)
+    p, ok = m.joint_positions_many(ts)
+    p_ref, ok_ref = m_ref.joint_positions_many(ts)
+    np.testing.assert_array_equal(ok, ok_ref)
+    np.testing.assert_array_equal(p, p_ref)  # the same numbers, NaN included
+    inside = (ts > 0.09 + 1e-6) & (ts < 0.6 - 1e-6)
+    assert not ok[inside].any() and ok[~inside][:, J("head")].all()
+    assert not m.state(0.35).joint_valid.any()
+    assert m.state(0.05).joint_valid[J("r_hand")] and m.state(0.65).joint_valid[J("r_hand")]
+    # the same with an offset, a speed and smoothing
+    fast = rec.motion(RigidTransform.from_rpy_xyz((0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), speed=2.0)
+    assert not fast.state(0.35 / 2.0).joint_valid.any()
+    assert not rec.motion(smoothing=1e-3).state(0.35).joint_valid.any()
+
+
+def test_a_frame_jump_longer_than_the_maximum_raises(tmp_path: Path) -> None:
+    assert MAX_FRAME_GAP_S == 10.0
+    # 5000 frames at 100 Hz: 50 s missing
+    frames = [1, 2, 3, 4, 5, 5005, 5006]
+    with pytest.raises(RecordingFormatError, match="MAX_FRAME_GAP_S") as err:
+        read_vicon_csv(write(tmp_path, csv_text(frames=frames)))
+    assert err.value.line == 11 and "4999 frames" in str(err.value)
+    # 10 s between two frames is the longest accepted
+    ok = read_vicon_csv(write(tmp_path, csv_text(frames=[1, 2, 3, 4, 5, 1005])))
+    assert ok.missing_frames == 999 and ok.duration == pytest.approx(10.04)
+    with pytest.raises(RecordingFormatError, match="MAX_FRAME_GAP_S"):
+        read_vicon_csv(write(tmp_path, csv_text(frames=[1, 2, 3, 4, 5, 1006])))
+    # at 1 kHz the same number of frames is a short gap
+    at_1khz = read_vicon_csv(write(tmp_path, csv_text(frames=frames, rate="1000")))
+    assert at_1khz.frame_gaps.tolist() == [4]
+
+
+@pytest.mark.parametrize("frames", [[1, 2, 3, 3, 4, 5], [1, 2, 5, 4, 6, 7], [9, 8, 7, 6, 5, 4]])
+def test_duplicate_or_decreasing_frame_numbers_raise(tmp_path: Path, frames: list[int]) -> None:
+    with pytest.raises(RecordingFormatError, match="must increase"):
+        read_vicon_csv(write(tmp_path, csv_text(frames=frames)))
+
+
+@pytest.mark.parametrize(
+    ("rate", "problem"),
+    [
+        ("1e-300", "within [1, 10000]"),
+        ("0.5", "within"),
+        ("10000.5", "within"),
+        ("-100", "positive"),
+        ("1e400", "within"),
+        ("nan", "alone on line 2"),
+        ("inf", "alone on line 2"),
+        ("0x64", "alone on line 2"),
+        ("1_00", "alone on line 2"),
+        ("100,25", "alone on line 2"),
+    ],
+)
+def test_a_frame_rate_outside_its_range_raises(tmp_path: Path, rate: str, problem: str) -> None:
+    with pytest.raises(RecordingFormatError, match="frame rate") as err:
+        read_vicon_csv(write(tmp_path, csv_text(rate=rate)))
+    assert err.value.line == 2 and problem in str(err.value)
+
+
+def test_frame_rate_limits_are_accepted(tmp_path: Path) -> None:
+    assert (MIN_RATE_HZ, MAX_RATE_HZ) == (1.0, 10_000.0)
+    for rate in ("1", "10000", "1e4", " 250.0 "):
+        rec = read_vicon_csv(write(tmp_path, csv_text(rate=rate)))
+        assert rec.rate_hz == float(rate) and rec.times[1] == 1.0 / float(rate)
+
+
+def _without_hip(text: str) -> str:
+    for line in range(6, 6 + len(text.strip().split("\n")) - 5):
+        text = _set_cell(text, line, 54, "")  # hip TY
+    return text
+
+
+def test_too_few_rows_or_tracked_frames_raise(tmp_path: Path) -> None:
+    # SampledMotion fits stretches of at least min_stretch samples: the reader asks as many
+    min_stretch = inspect.signature(SampledMotion).parameters["min_stretch"].default
+    assert MIN_DATA_ROWS == MIN_TRACKED_ROWS == min_stretch == 5
+    with pytest.raises(RecordingFormatError, match="MIN_DATA_ROWS") as err:
+        read_vicon_csv(write(tmp_path, csv_text(rows=4)))
+    assert err.value.line == 9 and "only 4 data rows" in str(err.value)
+    rec = read_vicon_csv(write(tmp_path, csv_text(rows=5)))
+    assert rec.motion().state(0.02).joint_valid[J("r_hand")]
+    # enough rows, but the body is never tracked for 5 frames in a row: no person at all
+    for text in (
+        csv_text(rows=9, blank_rows=(4,)),  # runs of 4
+        csv_text(rows=40, blank_rows=tuple(range(0, 40, 2))),
+        _without_hip(csv_text(rows=8)),  # a segment never tracked
+    ):
+        with pytest.raises(RecordingFormatError, match="MIN_TRACKED_ROWS") as err:
+            read_vicon_csv(write(tmp_path, text))
+        assert err.value.line == 0
+    # a run of 5 frames must not span a jump in the frame numbers
+    with pytest.raises(RecordingFormatError, match="at most 3 consecutive frames"):
+        read_vicon_csv(write(tmp_path, csv_text(frames=[1, 2, 3, 10, 11, 12, 20, 21])))
+    assert read_vicon_csv(write(tmp_path, csv_text(frames=[1, 2, 3, 10, 11, 12, 13, 14])))
+
+
+def _misplaced_hip() -> bytes:
+    """The hip block one block too far right (columns 51-56 empty)."""
+    text = csv_text().replace("Global Angle hip:hip,,,,,,", ",,,,,,Global Angle hip:hip")
+    return text.encode()
+
+
+def _latin1_file() -> bytes:
+    text = csv_text().replace("\ufeff", "").replace("Global Angle head:head", "Global Angle tête")
+    return text.encode("latin-1")
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (bytes(range(256)) * 8, "not UTF-8"),  # binary
+        (b"\x89PNG\r\n\x1a\n" + bytes(100), "not UTF-8"),
+        (b"Objects\n100\n\x00\x01\x02\n", "header lines"),
+        (_latin1_file(), "latin-1"),
+        (csv_text().encode("utf-16"), "not UTF-8"),
+        (b"", "0 lines"),
+        (b"\xef\xbb\xbf", "0 lines"),  # a byte-order mark alone
+        (b"\n\n \n", "0 lines"),
+        (csv_text().encode()[:300], "header lines"),  # cut inside line 4
+        (csv_text().replace("\n", "\r").encode(), "1 lines"),  # old Mac line ends
+        (csv_text().encode()[:-300], "truncated row"),  # cut inside the last row
+        (_set_cell(csv_text(), 8, 9, "abc").encode(), "'abc' is not a number"),
+        (_set_cell(csv_text(), 8, 9, "nan").encode(), "non-finite"),
+        (_set_cell(csv_text(), 8, 9, "-Infinity").encode(), "non-finite"),
+        (_set_cell(csv_text(), 8, 9, "1e400").encode(), "non-finite"),
+        (_set_cell(csv_text(), 8, 9, "1_000").encode(), "not a number"),
+        (_set_cell(csv_text(), 8, 9, "0x10").encode(), "not a number"),
+        (_set_cell(csv_text(), 8, 9, "١٢").encode(), "not a number"),  # Arabic-Indic digits
+        (_set_cell(csv_text(), 8, 9, "1\x00").encode(), "not a number"),
+        (_set_cell(csv_text(), 8, 9, "1" * 100_000 + "x").encode(), "not a number"),  # fast
+        (_set_cell(csv_text(), 8, 9, "1" * 100_000).encode(), "non-finite"),
+        (_set_cell(csv_text(), 8, 0, "3e0x").encode(), "column 1 (Frame)"),
+        (_set_cell(csv_text(), 8, 1, "zero").encode(), "column 2 (Sub Frame)"),
+        (_misplaced_hip(), "follow one another"),
+    ],
+    ids=lambda x: repr(x)[:30] if isinstance(x, bytes) else None,
+)
+def test_undecodable_cut_or_garbled_files_raise(
+    tmp_path: Path, content: bytes, problem: str
+) -> None:
+    p = tmp_path / "Bad-0.csv"
+    p.write_bytes(content)
+    with pytest.raises(RecordingFormatError) as err:  # never UnicodeDecodeError, ValueError...
+        read_vicon_csv(p)
+    assert problem in str(err.value)
+    assert err.value.path == str(p)
+
+
+def test_undecodable_file_names_the_line(tmp_path: Path) -> None:
+    lines = csv_text().replace("\ufeff", "").split("\n")
+    lines[7] = lines[7].replace(".", "\xe9", 1)
+    p = tmp_path / "Bad-0.csv"
+    p.write_bytes("\n".join(lines).encode("latin-1"))
+    with pytest.raises(RecordingFormatError, match="byte 0xe9") as err:
+        read_vicon_csv(p)
+    assert err.value.line == 8
+
+
+@pytest.mark.parametrize(
+    ("info", "problem"),
+    [
+        (b"{not json", "invalid info file"),
+        (b'{"scale": 1.0,\n "keyframes": [1, 2,]}', "invalid info file"),
+        (b"[1, 2]", "JSON object"),
+        (b'"text"', "JSON object"),
+        (b"null", "JSON object"),
+        ('{"object_holding_hand": "rechte Hand ü"}'.encode("latin-1"), "not UTF-8"),
+        (b"\xff\xfe{\x00}\x00", "not UTF-8"),
+        (b"[" * 100_000, "invalid info file"),  # nested too deep
+        (b'{"scale": 1' + b"0" * 5000 + b"}", "invalid info file"),  # int of 5001 digits
+        (b'{"scale": "big"}', "'scale'"),
+        (b'{"scale": true}', "'scale'"),
+        (b'{"scale": 0}', "'scale'"),
+        (b'{"scale": 1e400}', "'scale'"),
+        (b'{"scale": NaN}', "'scale'"),
+        (b'{"position_offset": [1, 2]}', "'position_offset'"),
+        (b'{"position_offset": "0,1,0"}', "'position_offset'"),
+        (b'{"position_offset": [0, 1, Infinity]}', "'position_offset'"),
+        (b'{"target_pos": [0, 1, null]}', "'target_pos'"),
+        (b'{"orientation_quat": [0, 0, 0, 0]}', "'orientation_quat'"),
+        (b'{"orientation_quat": [0, 1, 0]}', "'orientation_quat'"),
+        (b'{"keyframes": [1.5]}', "'keyframes'"),
+        (b'{"keyframes": [-1]}', "'keyframes'"),
+        (b'{"keyframes": 600}', "'keyframes'"),
+        (b'{"loop_speeds": {"wait": "fast"}}', "'loop_speeds'"),
+        (b'{"loop_amplitudes": [1, [2]]}', "'loop_amplitudes'"),
+        (b'{"loop_speed_std_factor": "1.1"}', "'loop_speed_std_factor'"),
+        (b'{"first_placing_hand": "both"}', "'first_placing_hand'"),
+        (b'{"object_holding_hand": 1}', "'object_holding_hand'"),
+    ],
+    ids=lambda x: repr(x)[:30] if isinstance(x, bytes) else None,
+)
+def test_malformed_info_json_raises(tmp_path: Path, info: bytes, problem: str) -> None:
+    (tmp_path / "Bad-0.info.json").write_bytes(info)
+    with pytest.raises(RecordingFormatError) as err:
+        read_vicon_csv(write(tmp_path, csv_text()))
+    assert err.value.path == str(tmp_path / "Bad-0.info.json")
+    assert problem in str(err.value)
+
+
+def test_info_json_of_the_data_set_shape_is_kept(tmp_path: Path) -> None:
+    info = {
+        "position_offset": [-0.5, 0.9, -0.7],
+        "scale": 1.0,
+        "orientation_quat": [0.0, 1.0, 0.0, 0.0],
+        "object_holding_hand": "right",
+        "keyframes": [350, 960],
+        "loop_amplitudes": {"present": [270, 0.7], "wait": [10, 6.3, 2.4]},
+        "loop_speeds": [0.15, 0.21, 0.0165],
+        "loop_amplitude_std_factor": 1.1,
+        "notes": {"anything": [None, "else"]},  # unknown keys are kept as they are
+    }
+    (tmp_path / "Good-0.info.json").write_text(json.dumps(info), encoding="utf-8")
+    rec = read_vicon_csv(write(tmp_path, csv_text(), "Good-0.csv"))
+    assert dict(rec.meta) == info

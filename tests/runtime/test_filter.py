@@ -50,7 +50,8 @@ class _Controller:
         self.tracker = PathTracker(self.path, s)
 
     def step(self, t, q, qd, human):
-        return self.filter.step(t, q, qd, human, self.tracker)
+        # the perception's state of this instant (a state of an earlier time is stale)
+        return self.filter.step(t, q, qd, dataclasses.replace(human, stamp=t), self.tracker)
 
 
 def _moving(person: HumanState, velocity: np.ndarray) -> HumanState:
@@ -173,7 +174,8 @@ def test_an_external_joint_velocity_command_is_followed_and_filtered(ur5: RobotM
     far = _person(np.array([3.0, 3.0, 0.0]))
     q, qd = q0.copy(), np.zeros(6)
     for k in range(200):  # 0.4 s at 500 Hz
-        out = filt.step(0.002 * k, q, qd, far, JointVelocity(qd_des))
+        t = 0.002 * k
+        out = filt.step(t, q, qd, dataclasses.replace(far, stamp=t), JointVelocity(qd_des))
         assert out.mode == "qp" and np.all(np.abs(out.qdd) <= s.alpha + 1e-9)
         qd = qd + out.qdd * s.period
         q = q + qd * s.period

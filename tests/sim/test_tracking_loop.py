@@ -54,14 +54,15 @@ def test_losing_both_cameras_stops_the_robot(demo) -> None:
 
 
 def test_one_camera_lost_is_ridden_through(demo) -> None:
-    """The main camera is lost for 1.5 s: the secondary carries the estimate. Only a short stop
-    remains, when the far arm (hidden from the secondary by the torso) could be near the robot."""
+    """The main camera is lost for 1.5 s: the secondary carries the estimate.  The far arm
+    (hidden from the secondary by the torso) is bounded by the skeleton, never dropped, and
+    never stops the robot by itself: the estimate stays valid throughout."""
     cams = [{"id": "main", "loss_windows": [[1.0, 2.5]]}, {"id": "secondary"}]
     s = simulate(
         demo.with_changes(tracking={"mode": "cameras", "cameras": cams}), "cbf", "default"
     ).summary
-    assert s["tracker_invalid_s"] < 0.2
-    assert s["tracker_invalid_s"] == pytest.approx(s["hidden_part_brake_ticks"] * 0.002)
+    assert s["tracker_invalid_s"] == 0.0 and s["brake_steps"] == 0
+    assert s["hidden_part_estimates"] * 0.002 > 1.0  # the far arm bounded during the loss
     assert s["contact_steps"] == 0 and s["task_completed"]
 
 

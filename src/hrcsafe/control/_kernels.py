@@ -54,22 +54,51 @@ class BarrierParams(NamedTuple):
 _PARAMS = types.NamedUniTuple(float64, 6, BarrierParams)
 
 
-@kernel(boolean(_R2, _R2, _R2, _R2, _R2, _RB1))
-def human_is_finite(positions, velocities, accelerations, omega, alpha, joint_valid):
-    """:meth:`HumanState.is_finite`: every value of every valid joint is finite."""
+class HumanLimits(NamedTuple):
+    """The largest magnitude of each component of a valid joint's motion that the safety filter
+    takes as a measurement of a person (beyond it the human state is refused and the robot
+    brakes): position [m] in the robot base frame, velocity [m/s], acceleration [m/s^2],
+    angular velocity [rad/s], angular acceleration [rad/s^2]."""
+
+    position: float
+    velocity: float
+    acceleration: float
+    omega: float
+    alpha: float
+
+
+_HUMAN_LIMITS = types.NamedUniTuple(float64, 5, HumanLimits)
+#: Outcomes of :func:`human_check`.
+HUMAN_OK, HUMAN_NON_FINITE, HUMAN_OUT_OF_RANGE = 0, 1, 2
+
+
+@helper
+def _beyond(x, limit):
+    """0 for a finite ``|x| <= limit``, :data:`HUMAN_NON_FINITE` or :data:`HUMAN_OUT_OF_RANGE`."""
+    if not math.isfinite(x):
+        return HUMAN_NON_FINITE
+    return HUMAN_OUT_OF_RANGE if abs(x) > limit else HUMAN_OK
+
+
+@kernel(int64(_R2, _R2, _R2, _R2, _R2, _RB1, _HUMAN_LIMITS))
+def human_check(positions, velocities, accelerations, omega, alpha, joint_valid, limits):
+    """Every value of every valid joint finite and within ``limits`` (:class:`HumanLimits`):
+    :data:`HUMAN_OK`, else the first problem found (:data:`HUMAN_NON_FINITE` or
+    :data:`HUMAN_OUT_OF_RANGE`)."""
     for i in range(joint_valid.shape[0]):
         if not joint_valid[i]:
             continue
         for k in range(3):
-            if not (
-                math.isfinite(positions[i, k])
-                and math.isfinite(velocities[i, k])
-                and math.isfinite(accelerations[i, k])
-                and math.isfinite(omega[i, k])
-                and math.isfinite(alpha[i, k])
+            for code in (
+                _beyond(positions[i, k], limits.position),
+                _beyond(velocities[i, k], limits.velocity),
+                _beyond(accelerations[i, k], limits.acceleration),
+                _beyond(omega[i, k], limits.omega),
+                _beyond(alpha[i, k], limits.alpha),
             ):
-                return False
-    return True
+                if code != HUMAN_OK:
+                    return code
+    return HUMAN_OK
 
 
 # ------------------------------------------------------------------- barrier rows (eqs. 7-17)
@@ -212,7 +241,8 @@ def _distance_terms(p, xh, vc, vh, ah, drift, radius_sum, ds):
 def _paper_row(h, hd, curv, acc_n, drift_n, n, params):
     """Eqs. 10-13 and 17: the row :math:`a_{Bi} J_p \\ddot q \\le \\gamma/B_i - b_{Bi} - a_{Bi}
     \\dot J_p\\dot q` as ``(gain, upper, B, violated)``, with :math:`a_{Bi} = \\partial B/\\partial
-    \\dot h\\, n^T` and gain :math:`= a_{Bi}\\cdot n`; violated (no row) where :math:`h \\le 0`."""
+    \\dot h\\, n^T` and gain :math:`= a_{Bi}\\cdot n`; violated (no row: ``upper`` is not finite)
+    where :math:`h \\le 0`."""
     a_e, b_e = params.a_e, params.b_e
     dB_dhd = 2.0 * a_e * b_e * hd / (1.0 + b_e * hd * hd) ** 2
     if h > 0:
@@ -225,8 +255,7 @@ def _paper_row(h, hd, curv, acc_n, drift_n, n, params):
     nx, ny, nz = n
     gain = (dB_dhd * nx) * nx + (dB_dhd * ny) * ny + (dB_dhd * nz) * nz
     up = params.gamma / B - b_b - gain * drift_n
-    violated = not math.isfinite(up)
-    return gain, (-math.inf if violated else up), B, violated
+    return gain, up, B, not math.isfinite(up)
 
 
 @helper
@@ -299,7 +328,10 @@ def barrier_rows_kernel(
         for c in range(qd.shape[0]):
             jx, jy, jz = _jacobian_column(link_jacobian, i, c, p)
             A[k, c] = gain * (n[0] * jx + n[1] * jy + n[2] * jz)
-        upper[k] = up
+            bad = bad or not math.isfinite(A[k, c])
+        # a row that is not finite cannot be met: it counts as violated (the QP then falls back)
+        bad = bad or not math.isfinite(up)
+        upper[k] = -math.inf if bad else up
         violated[k] = bad
         n_violated += bad
         h_out[k] = h
@@ -314,25 +346,47 @@ def barrier_rows_kernel(
 # ---------------------------------------------------------------------- QP terms (eq. 17)
 
 
-@kernel(void(_R1, float64, float64, float64, _F1, _F1))
-def joint_bounds_kernel(qd, alpha, beta, dt, lb, ub):
-    """Both joint limits of eq. 17 at once: ``lb = max(-alpha, (-beta - qd) / dt)``,
-    ``ub = min(alpha, (beta - qd) / dt)`` (``nan`` propagates, as through
-    :func:`numpy.maximum`)."""
-    for a in range(qd.shape[0]):
-        lo = (-beta - qd[a]) / dt
-        hi = (beta - qd[a]) / dt
-        lb[a] = lo if (lo > -alpha or math.isnan(lo)) else -alpha
-        ub[a] = hi if (hi < alpha or math.isnan(hi)) else alpha
+@helper
+def stop_speed(d, a, T):
+    """The largest speed [rad/s] that a joint ``d >= 0`` [rad] from a position limit may have
+    after a step ``T`` [s] and still stop before it, braking at ``a`` [rad/s^2]:
+    :math:`v T + v^2/(2a) \\le d`, i.e. :math:`v = 2d/(T + \\sqrt{T^2 + 2d/a})`
+    (``d / T`` for an infinite ``a``, infinite for an infinite ``d``)."""
+    if d <= 0.0:
+        return 0.0
+    if math.isinf(d):
+        return math.inf
+    return 2.0 * d / (T + math.sqrt(T * T + 2.0 * d / a))
 
 
-@kernel(void(_R1, float64, float64, _F1, _F1))
-def velocity_bounds_kernel(qd, beta, dt, lb, ub):
-    """The velocity limit of eq. 17 on the accelerations:
-    ``lb = (-beta - qd) / dt``, ``ub = (beta - qd) / dt``."""
-    for a in range(qd.shape[0]):
-        lb[a] = (-beta - qd[a]) / dt
-        ub[a] = (beta - qd[a]) / dt
+@kernel(void(_R1, _R1, float64, _R1, _R1, _R1, float64, float64, _F1, _F1))
+def joint_bounds_kernel(q, qd, alpha, beta, q_lower, q_upper, a_stop, dt, lb, ub):
+    """The joint limits of eq. 17 and the position limits at once (:class:`JointLimits`).
+
+    Per joint: :math:`\\max(-\\alpha, (-\\beta - \\dot q)/\\Delta t, p_{lo}) \\le \\ddot q \\le
+    \\min(\\alpha, (\\beta - \\dot q)/\\Delta t, p_{hi})` with the position bounds
+    :math:`p_{hi} = \\max((v_{hi} - \\dot q)/\\Delta t, -a)`,
+    :math:`p_{lo} = \\min((-v_{lo} - \\dot q)/\\Delta t, a)`, :math:`v` the
+    :func:`stop_speed` at the distance to each limit and :math:`a` = ``a_stop`` (a joint too
+    fast for its limit brakes at ``a_stop``: the position bounds alone are never empty).
+    ``nan`` propagates (a non-finite joint state gives non-finite bounds).
+    """
+    for j in range(qd.shape[0]):
+        v = qd[j]
+        lo = (-beta[j] - v) / dt
+        hi = (beta[j] - v) / dt
+        p_hi = (stop_speed(q_upper[j] - q[j], a_stop, dt) - v) / dt
+        p_lo = (-stop_speed(q[j] - q_lower[j], a_stop, dt) - v) / dt
+        p_hi = p_hi if (p_hi > -a_stop or math.isnan(p_hi)) else -a_stop
+        p_lo = p_lo if (p_lo < a_stop or math.isnan(p_lo)) else a_stop
+        if p_hi < hi or math.isnan(p_hi):
+            hi = p_hi
+        if p_lo > lo or math.isnan(p_lo):
+            lo = p_lo
+        if math.isnan(q[j]) or math.isnan(v):
+            lo = hi = math.nan
+        lb[j] = lo if (lo > -alpha or math.isnan(lo)) else -alpha
+        ub[j] = hi if (hi < alpha or math.isnan(hi)) else alpha
 
 
 @kernel(void(_R1, _R1, _R1, _R1, _F1, _F1))
@@ -389,7 +443,8 @@ def pack_bounds(lb, ub, upper, bu, bl, sense):
 )
 def finish_kernel(H, f, lb, ub, A, upper, x, lam, bound_tol, row_tol, active_bounds, active_rows):
     """Checks of a solution (``solver._finish``): ``(max_violation, kkt_residual)`` and the
-    active bounds (``|x - b| <= bound_tol (1 + |b|)``) and rows (``row_tol``).
+    active bounds (``|x - b| <= bound_tol (1 + |b|)``) and rows (``row_tol``).  A non-finite
+    solution, bound or row gives an infinite violation (never counted as met).
 
     The KKT residual is :math:`\\|Hx + f + \\lambda_b + A^T\\lambda_r\\|_\\infty` (``nan`` when a
     multiplier is not finite).
@@ -404,6 +459,8 @@ def finish_kernel(H, f, lb, ub, A, upper, x, lam, bound_tol, row_tol, active_bou
     for a in range(n):
         lo = lb[a] - x[a]
         hi = x[a] - ub[a]
+        if not (math.isfinite(x[a]) and lo == lo and hi == hi):
+            viol = math.inf  # a non-finite solution or bound is never "met"
         if lo > viol:
             viol = lo
         if hi > viol:
@@ -416,6 +473,8 @@ def finish_kernel(H, f, lb, ub, A, upper, x, lam, bound_tol, row_tol, active_bou
         for a in range(n):
             ax += A[r, a] * x[a]
         v = ax - upper[r]
+        if not (v == v) or (math.isinf(v) and v > 0):
+            viol = math.inf  # a non-finite row is never "met"
         if v > viol:
             viol = v
         active_rows[r] = abs(v) <= row_tol * (1 + abs(upper[r]))

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from hrcsafe.control import _kernels
 from hrcsafe.errors import GeometryError
 from hrcsafe.human.skeleton import Skeleton
-from hrcsafe.human.state import HumanState
+from hrcsafe.human.state import HumanState, inflated_radii
 from hrcsafe.robot.model import RobotKinematics, RobotModel
 from hrcsafe.settings import ControllerSettings
 
@@ -202,6 +202,7 @@ class CapsuleBarrier:
         links = self.links
         n, nv = links.shape[0], kin.qd.shape[0]
         prox, dist, r_human = self.capsule_tables(human.positions.shape[0])
+        r_human = inflated_radii(r_human, prox, dist, human)
         empty = np.empty
         A, upper = empty((n, nv)), empty(n)
         h, hd, barrier = empty(n), empty(n), empty(n)

@@ -39,7 +39,7 @@ from hrcsafe.config import Settings, flag, number
 from hrcsafe.errors import ConfigError
 from hrcsafe.geometry.capsules import capsule_pair_distances
 from hrcsafe.human.skeleton import Skeleton
-from hrcsafe.human.state import HumanState
+from hrcsafe.human.state import HumanState, inflated_radii
 from hrcsafe.robot.model import RobotModel
 
 FloatArray = NDArray[np.float64]
@@ -82,7 +82,7 @@ class SsmSettings(Settings):
     sensor_uncertainty_m: float = number(0.05, lo=0.0, hi=1.0, unit="m")
     robot_uncertainty_m: float = number(0.01, lo=0.0, hi=1.0, unit="m")
     measured_human_speed: bool = flag(False)
-    deceleration: float = number(3.0, lo=0.0, hi=100.0, lo_open=True, unit="m/s^2")
+    deceleration: float = number(3.0, lo=0.5, hi=100.0, unit="m/s^2")
     resume_rate: float = number(2.0, lo=0.0, hi=100.0, lo_open=True, unit="1/s")
 
 
@@ -107,7 +107,7 @@ class ZoneSettings(Settings):
     red_m: float = number(0.3, lo=0.0, hi=5.0, lo_open=True, unit="m")
     yellow_m: float = number(0.8, lo=0.0, hi=10.0, lo_open=True, unit="m")
     reduced_scale: float = number(0.3, lo=0.0, hi=1.0)
-    deceleration: float = number(3.0, lo=0.0, hi=100.0, lo_open=True, unit="m/s^2")
+    deceleration: float = number(3.0, lo=0.5, hi=100.0, unit="m/s^2")
     resume_rate: float = number(2.0, lo=0.0, hi=100.0, lo_open=True, unit="1/s")
 
     def check(self) -> None:
@@ -211,7 +211,8 @@ class SeparationScaling:
         valid = sk.capsule_valid(human.joint_valid)
         if not valid.any():
             return float("inf")
-        d = capsule_pair_distances(a, b, robot.capsules.radius, ha, hb, sk.capsule_radius, valid)
+        r_h = inflated_radii(sk.capsule_radius, sk.capsule_proximal, sk.capsule_distal, human)
+        d = capsule_pair_distances(a, b, robot.capsules.radius, ha, hb, r_h, valid)
         return float(np.min(d.distance))
 
     def _target(self, human: HumanState) -> float:  # pragma: no cover - set by the subclasses

@@ -40,6 +40,10 @@ class Reference(NamedTuple):
     done: bool
 
 
+#: Longest path [s] (its reference is tabulated every ``TABLE_DT``: 600 s is 0.6 M rows).
+MAX_PATH_DURATION_S = 600.0
+
+
 class CartesianPath:
     """A timed end-effector path through waypoints.
 
@@ -91,6 +95,13 @@ class CartesianPath:
         self.ramp_s = float(ramp_s)
         self._ramp_len = ramp_len
         self.duration = float(2 * ramp_s + (self.length - 2 * ramp_len) / speed)
+        if not self.duration <= MAX_PATH_DURATION_S:  # checked before the table is allocated
+            raise ConfigError(
+                "path.speed",
+                speed,
+                f"a speed that covers the path's {self.length:.3g} m within "
+                f"{MAX_PATH_DURATION_S:.0f} s (this one takes {self.duration:.3g} s)",
+            )
         # tabulate the reference once (1 ms grid); reference() interpolates linearly, which is
         # exact to O(dt^2) and keeps the spline evaluations out of the control cycle
         n = max(2, int(np.ceil(self.duration / self.TABLE_DT)) + 1)

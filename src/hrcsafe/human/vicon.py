@@ -6,7 +6,42 @@ columns (``Global Angle <segment>:<segment>``); line 4 the column names ``Frame,
 ``RX, RY, RZ, TX, TY, TZ`` per segment; line 5 the units (``rad`` and ``mm``); data from line 6,
 one row per frame; empty cells mean the segment's markers were occluded.  Trailing blank lines
 are allowed, blank lines inside the data are not.  Every deviation raises
-:class:`~hrcsafe.errors.RecordingFormatError` with the file, the 1-based line and the problem.
+:class:`~hrcsafe.errors.RecordingFormatError` with the file, the 1-based line and the problem
+(never a bare ``UnicodeDecodeError``, ``ValueError`` or ``IndexError``).
+
+What is accepted (checked in this order)
+----------------------------------------
+- Text: UTF-8 (with or without the byte-order mark).  A binary file or another encoding
+  (latin-1) is refused, with the line of the first byte that is not UTF-8.
+- Header: the five lines above, exactly; the segment blocks one after the other from column 3.
+- Frame rate (line 2): a plain decimal number in ``[MIN_RATE_HZ, MAX_RATE_HZ]`` = 1 to 10,000 Hz
+  (Vicon cameras run at some 50 Hz to a few kHz; 1e-300 Hz would stretch 17 s of data over
+  1e300 s).
+- Data cells: empty, or a plain decimal number (ASCII digits, optional sign, point and exponent:
+  no ``nan``, ``inf``, ``1_000`` or hexadecimal), finite, and in its physical range:
+  ``|TX|, |TY|, |TZ| <= MAX_POSITION_MM`` (1e5 mm = 100 m from the origin, far beyond any capture
+  volume: the recordings stay within 2.2 m; a cell of 1e9 mm would make the person move at
+  500 km/s) and ``|RX|, |RY|, |RZ| <= MAX_ROTATION_RAD`` (4 pi, two full turns: the helical
+  angles of the recordings stay below 2 pi, up to 6.15 rad).
+- Frame numbers: integers in ``[0, MAX_FRAME_NUMBER]``, strictly increasing; sub frames 0.  A
+  jump (frame ``f`` followed by ``f + n``, ``n > 1``) means ``n - 1`` frames are missing: they
+  are *not* invented.  The recording keeps the rows of the file (:attr:`ViconRecording.frames`
+  has the jump, :attr:`ViconRecording.frame_gaps` lists them) and :meth:`ViconRecording.motion`
+  makes the jump a gap like an occlusion: every joint is invalid from just after frame ``f`` to
+  just before ``f + n``, and no spline bridges it.  A jump longer than ``MAX_FRAME_GAP_S``
+  (10 s: four times the longest occlusion in the recordings, 2.6 s, and most of a task) is
+  refused: the file then splices separate takes or its frame counter is corrupt.
+- Length: at least ``MIN_DATA_ROWS`` (5) data rows, and at least ``MIN_TRACKED_ROWS`` (5)
+  consecutive frames in which the body is tracked (the positions of all nine segments present),
+  so that :class:`~hrcsafe.human.motion.SampledMotion` (whose stretches need at least
+  ``min_stretch`` = 5 samples) fits every recorded joint somewhere: a shorter file would "run"
+  with no person at all.
+- ``<name>.info.json``: UTF-8 JSON holding an object; the keys the data set uses must have its
+  types (:func:`_check_meta`): ``position_offset``/``target_pos`` 3 finite numbers,
+  ``orientation_quat`` 4 finite numbers (not all 0), ``scale`` a finite number > 0,
+  ``keyframes`` integers >= 0, ``loop_amplitudes``/``loop_speeds`` lists of finite numbers (or an
+  object of such lists), ``loop_*_std_factor`` finite numbers, ``*_hand`` ``"left"`` or
+  ``"right"``.  Other keys are kept as they are.
 
 Mapping onto the hrcsafe skeleton (positions only, converted mm -> m, recording frame):
 
@@ -64,7 +99,8 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+import re
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -85,6 +121,14 @@ IntArray = NDArray[np.int64]
 __all__ = [
     "DATA_DIR_ENV",
     "HAND_TIP_OFFSET",
+    "MAX_FRAME_GAP_S",
+    "MAX_FRAME_NUMBER",
+    "MAX_POSITION_MM",
+    "MAX_RATE_HZ",
+    "MAX_ROTATION_RAD",
+    "MIN_DATA_ROWS",
+    "MIN_RATE_HZ",
+    "MIN_TRACKED_ROWS",
     "SEGMENTS",
     "RecordingRegistry",
     "ViconRecording",
@@ -126,6 +170,38 @@ _DATA_SUBDIR = Path("shared") / "data" / "vicon-hrc"
 _COLUMNS = ("RX", "RY", "RZ", "TX", "TY", "TZ")
 _UNITS = ("rad", "rad", "rad", "mm", "mm", "mm")
 
+#: Largest ``|TX|``, ``|TY|``, ``|TZ|`` [mm] accepted: 100 m from the recording origin.  A Vicon
+#: capture volume spans some tens of metres at most and the recordings stay within 2.2 m; a
+#: larger cell is corrupt, not a position (1e9 mm would move the person at 500 km/s).
+MAX_POSITION_MM = 1e5
+#: Largest ``|RX|``, ``|RY|``, ``|RZ|`` [rad] accepted: two full turns.  They are the components
+#: of a helical (axis-angle) rotation, whose angle the recordings keep below 2 pi (components
+#: up to 6.11 rad, angles up to 6.15 rad); the margin admits an unwrapped angle.
+MAX_ROTATION_RAD = 4.0 * math.pi
+#: Frame rates [Hz] accepted on line 2 (Vicon cameras: some 50 Hz to a few kHz).  The upper end
+#: keeps the sample interval (0.1 ms) far above ``SampledMotion.TIME_TOLERANCE_S`` (1 us).
+MIN_RATE_HZ = 1.0
+MAX_RATE_HZ = 10_000.0
+#: Longest time [s] between two consecutive frames of the file (a frame-number jump; shorter
+#: ones are gaps of the motion, see the module docstring): four times the longest occlusion of
+#: the recordings (2.6 s) and most of a task; a longer hole splices separate takes.
+MAX_FRAME_GAP_S = 10.0
+#: Largest frame number accepted (a 32-bit frame counter: 248 days at 100 Hz).
+MAX_FRAME_NUMBER = 2**31 - 1
+#: Fewest data rows accepted: the default ``min_stretch`` of
+#: :class:`~hrcsafe.human.motion.SampledMotion` (a cubic needs 4 samples, it asks for 5).
+MIN_DATA_ROWS = 5
+#: Fewest consecutive frames with the whole body tracked (all nine segment positions present):
+#: one stretch long enough for :class:`~hrcsafe.human.motion.SampledMotion` to fit every joint.
+MIN_TRACKED_ROWS = 5
+
+#: A plain decimal number (a whole cell, surrounding blanks allowed).  Unambiguous (each digit
+#: can be matched one way only), so that a failed match costs linear time, not quadratic.
+_NUMBER = r"[ \t]*[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*"
+_NUMBER_RE = re.compile(_NUMBER)
+#: A data row whose cells are all empty or plain numbers (the fast path of the parser).
+_ROW_RE = re.compile(f"(?:{_NUMBER}|[ \\t]*)(?:,(?:{_NUMBER}|[ \\t]*))*")
+
 
 @dataclass(frozen=True, eq=False)
 class ViconRecording:
@@ -140,7 +216,8 @@ class ViconRecording:
     rate_hz : float
         Frame rate [Hz] (line 2).
     frames : IntArray, shape (T,)
-        Vicon frame numbers.
+        Vicon frame numbers of the file's rows, strictly increasing; a jump is a gap of missing
+        frames (:attr:`frame_gaps`), which are not invented.
     times : FloatArray, shape (T,)
         ``(frame - frames[0]) / rate_hz`` [s].
     positions : FloatArray, shape (T, J, 3)
@@ -183,6 +260,36 @@ class ViconRecording:
         """Number of rows with at least one empty cell (some segment occluded)."""
         return int((~self.segment_valid.all(axis=1)).sum())
 
+    @property
+    def frame_gaps(self) -> IntArray:
+        """Rows ``k`` followed by missing frames (``frames[k + 1] > frames[k] + 1``)."""
+        return np.flatnonzero(np.diff(self.frames) > 1)
+
+    @property
+    def missing_frames(self) -> int:
+        """Number of frames missing between the first and the last row (frame-number jumps)."""
+        return int((np.diff(self.frames) - 1).sum())
+
+    def motion_samples(self) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """Sample times [s], joint positions [m] and validity that :meth:`motion` fits.
+
+        The rows of the file, plus one sample at the first missing frame of each frame gap
+        (:attr:`frame_gaps`) where every joint is invalid, as in a row of empty cells: so a
+        gap of missing frames splits every joint's stretches, the same way as an occlusion,
+        and no spline bridges it (the joints are invalid from just after the last frame before
+        the gap to just before the first one after it).  Without gaps: the arrays themselves.
+        """
+        gaps = self.frame_gaps
+        if gaps.size == 0:
+            return self.times, self.positions, self.valid
+        at = gaps + 1
+        t_missing = (self.frames[gaps] + 1 - self.frames[0]) / self.rate_hz
+        return (
+            np.insert(self.times, at, t_missing),
+            np.insert(self.positions, at, np.nan, axis=0),
+            np.insert(self.valid, at, False, axis=0),
+        )
+
     def motion(
         self,
         offset: RigidTransform | None = None,
@@ -209,7 +316,8 @@ class ViconRecording:
         Returns
         -------
         SampledMotion
-            Sample times ``time_offset + times / speed``.
+            Sample times ``time_offset + times / speed`` (of :meth:`motion_samples`: every
+            joint is invalid across a gap of missing frames).
 
         Raises
         ------
@@ -220,9 +328,10 @@ class ViconRecording:
             raise ConfigError("speed", speed, "a finite playback speed > 0")
         if not math.isfinite(time_offset):
             raise ConfigError("time_offset", time_offset, "a finite time [s]")
-        p = self.positions if offset is None else offset.apply(self.positions)
+        times, positions, valid = self.motion_samples()
+        p = positions if offset is None else offset.apply(positions)
         return SampledMotion(
-            time_offset + self.times / speed, p, self.valid, self.skeleton, smoothing=smoothing
+            time_offset + times / speed, p, valid, self.skeleton, smoothing=smoothing
         )
 
 
@@ -234,6 +343,25 @@ def _strip_trailing(cells: list[str]) -> list[str]:
     while cells and cells[-1].strip() == "":
         cells = cells[:-1]
     return cells
+
+
+def _read_text(p: Path) -> str:
+    """The file as text: UTF-8, with or without the byte-order mark."""
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise _fail(p, 0, "file not found") from None
+    except OSError as exc:
+        raise _fail(p, 0, f"cannot read the file: {exc}") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise _fail(
+            p,
+            raw[: exc.start].count(b"\n") + 1,
+            f"not UTF-8 text (a binary file, or another encoding such as latin-1): byte "
+            f"0x{raw[exc.start]:02x} at offset {exc.start}",
+        ) from None
 
 
 def _parse_header(path: Path, lines: list[str]) -> tuple[float, dict[str, int]]:
@@ -248,16 +376,18 @@ def _parse_header(path: Path, lines: list[str]) -> tuple[float, dict[str, int]]:
     if [c.strip() for c in first] != ["Objects"]:
         raise _fail(path, 1, f"expected 'Objects' on line 1, found {lines[0][:40]!r}")
     rate_cells = _strip_trailing(lines[1].split(","))
-    try:
-        if len(rate_cells) != 1:
-            raise ValueError
-        rate = float(rate_cells[0])
-    except ValueError:
+    if len(rate_cells) != 1 or _NUMBER_RE.fullmatch(rate_cells[0]) is None:
         raise _fail(
             path, 2, f"expected the frame rate [Hz] alone on line 2, found {lines[1][:40]!r}"
-        ) from None
-    if not (math.isfinite(rate) and rate > 0):
-        raise _fail(path, 2, f"frame rate must be a positive number of Hz, found {rate!r}")
+        )
+    rate = float(rate_cells[0])
+    if not MIN_RATE_HZ <= rate <= MAX_RATE_HZ:
+        raise _fail(
+            path,
+            2,
+            f"frame rate must be a positive number of Hz within [{MIN_RATE_HZ:g}, "
+            f"{MAX_RATE_HZ:g}] (MIN_RATE_HZ, MAX_RATE_HZ), found {rate!r}",
+        )
 
     seg_cells = lines[2].split(",")
     segments: dict[str, int] = {}
@@ -272,7 +402,7 @@ def _parse_header(path: Path, lines: list[str]) -> tuple[float, dict[str, int]]:
                 path,
                 3,
                 f"column {col + 1}: expected 'Global Angle <segment>:<segment>' at a column "
-                f"3 + 6k, found {cell!r}",
+                f"3 + 6k, found {cell[:60]!r}",
             )
         if name in segments:
             raise _fail(path, 3, f"segment {name!r} appears twice")
@@ -280,6 +410,14 @@ def _parse_header(path: Path, lines: list[str]) -> tuple[float, dict[str, int]]:
     missing = [s for s in SEGMENTS if s not in segments]
     if missing:
         raise _fail(path, 3, f"segments {missing} missing; expected all of {list(SEGMENTS)}")
+    starts = sorted(segments.values())
+    if starts != [2 + 6 * k for k in range(len(starts))]:
+        raise _fail(
+            path,
+            3,
+            "the segment blocks (6 columns each) must follow one another from column 3; found "
+            f"them at columns {[c + 1 for c in starts]}",
+        )
     n_cols = 2 + 6 * len(segments)
 
     names = lines[3].split(",")
@@ -304,6 +442,145 @@ def _parse_header(path: Path, lines: list[str]) -> tuple[float, dict[str, int]]:
     return rate, segments
 
 
+def _blank(cell: str) -> bool:
+    return cell.strip(" \t") == ""
+
+
+def _describe(cell: str) -> str:
+    """Why a cell that is not a plain decimal number is refused."""
+    try:
+        value = float(cell)
+    except ValueError:
+        value = 0.0
+    else:
+        if not math.isfinite(value):
+            return f"non-finite value {cell[:40]!r}"
+    return f"{cell[:40]!r} is not a number (a plain decimal number or an empty cell expected)"
+
+
+def _parse_rows(path: Path, rows: list[str], segments: dict[str, int]) -> FloatArray:
+    """The data cells as floats (NaN: empty); a row of the wrong length or a cell that is not a
+    plain decimal number raises."""
+    n_cols = 2 + 6 * len(segments)
+    data = np.full((len(rows), n_cols), np.nan)
+    for k, row in enumerate(rows):
+        line_no = k + 6
+        cells = row.split(",")
+        if len(cells) != n_cols:
+            what = "truncated row" if len(cells) < n_cols else "row too long"
+            raise _fail(path, line_no, f"{what}: {len(cells)} columns, expected {n_cols}")
+        if _ROW_RE.fullmatch(row) is None:
+            col = next(
+                (c for c, x in enumerate(cells) if not _blank(x) and not _NUMBER_RE.fullmatch(x)),
+                0,
+            )
+            raise _fail(
+                path,
+                line_no,
+                f"column {col + 1} ({_column_name(col, segments)}): {_describe(cells[col])}",
+            )
+        data[k] = [math.nan if _blank(c) else float(c) for c in cells]
+    return data
+
+
+def _column_limits(segments: dict[str, int], n_cols: int) -> FloatArray:
+    """The largest magnitude of each column's cells (Frame: MAX_FRAME_NUMBER, Sub Frame: any)."""
+    limits = np.full(n_cols, np.inf)
+    limits[0] = MAX_FRAME_NUMBER
+    for start in segments.values():
+        limits[start : start + 3] = MAX_ROTATION_RAD
+        limits[start + 3 : start + 6] = MAX_POSITION_MM
+    return limits
+
+
+def _first_cell(mask: BoolArray) -> tuple[int, int] | None:
+    """Row and column of the first True cell of a (rows, columns) mask, in file order."""
+    hits = np.flatnonzero(mask)
+    if hits.size == 0:
+        return None
+    row, col = divmod(int(hits[0]), mask.shape[1])
+    return row, col
+
+
+def _check_cells(path: Path, rows: list[str], data: FloatArray, segments: dict[str, int]) -> None:
+    """Finite cells within their physical range, and Frame / Sub Frame present."""
+    filled = ~np.isnan(data)  # parsed cells are never NaN (no 'nan' text), only +-inf
+
+    def cell(k: int, col: int) -> str:
+        return rows[k].split(",")[col].strip()[:40]
+
+    hit = _first_cell(filled & ~np.isfinite(data))  # a number overflowing a float (1e400)
+    if hit is not None:
+        k, col = hit
+        raise _fail(
+            path,
+            k + 6,
+            f"column {col + 1} ({_column_name(col, segments)}): non-finite value {cell(k, col)!r}",
+        )
+    empty = np.flatnonzero(~filled[:, :2].all(axis=1))
+    if empty.size:
+        raise _fail(path, int(empty[0]) + 6, "the Frame and Sub Frame cells must not be empty")
+    limits = _column_limits(segments, data.shape[1])
+    out = filled & (np.abs(data) > limits)
+    out[:, 0] |= data[:, 0] < 0
+    hit = _first_cell(out)
+    if hit is not None:
+        k, col = hit
+        if col == 0:
+            what = f"frame number {cell(k, col)!r} outside [0, {MAX_FRAME_NUMBER}]"
+        else:
+            which = "rotation" if _COLUMNS[(col - 2) % 6].startswith("R") else "position"
+            unit = _UNITS[(col - 2) % 6]
+            what = (
+                f"{cell(k, col)!r} {unit} outside the physical range of a {which}: "
+                f"|value| <= {limits[col]:g} {unit} (MAX_{which.upper()}_{unit.upper()})"
+            )
+        raise _fail(path, k + 6, f"column {col + 1} ({_column_name(col, segments)}): {what}")
+
+
+def _check_frames(path: Path, data: FloatArray, rate: float) -> IntArray:
+    """Integer, strictly increasing frame numbers with sub frame 0 and no jump longer than
+    MAX_FRAME_GAP_S."""
+    frames_f, sub = data[:, 0], data[:, 1]
+    if (frames_f != np.round(frames_f)).any():
+        k = int(np.flatnonzero(frames_f != np.round(frames_f))[0])
+        raise _fail(path, k + 6, f"frame number {float(frames_f[k])!r} is not an integer")
+    if (sub != 0).any():
+        k = int(np.flatnonzero(sub != 0)[0])
+        raise _fail(path, k + 6, f"sub frame {float(sub[k])!r}: only sub frame 0 is supported")
+    frames = frames_f.astype(np.int64)  # in [0, MAX_FRAME_NUMBER]: exact
+    steps = np.diff(frames)
+    if (steps <= 0).any():
+        k = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise _fail(
+            path,
+            k + 6,
+            f"frame {int(frames[k])} after frame {int(frames[k - 1])}: frame numbers must increase",
+        )
+    too_long = steps / rate > MAX_FRAME_GAP_S
+    if too_long.any():
+        k = int(np.flatnonzero(too_long)[0]) + 1
+        raise _fail(
+            path,
+            k + 6,
+            f"frame {int(frames[k])} after frame {int(frames[k - 1])}: "
+            f"{int(steps[k - 1]) - 1} frames ({steps[k - 1] / rate:.4g} s at {rate:g} Hz) "
+            f"missing, longer than MAX_FRAME_GAP_S = {MAX_FRAME_GAP_S:g} s",
+        )
+    return frames
+
+
+def _longest_tracked_run(tracked: BoolArray, frames: IntArray) -> int:
+    """Most consecutive frames (no jump in the frame numbers) that are all tracked."""
+    longest = run = 0
+    previous = None
+    for ok, frame in zip(tracked.tolist(), frames.tolist(), strict=True):
+        run = (run + 1 if previous is not None and frame == previous + 1 else 1) if ok else 0
+        previous = frame
+        longest = max(longest, run)
+    return longest
+
+
 def read_vicon_csv(path: str | Path, skeleton: Skeleton | None = None) -> ViconRecording:
     """Read a Vicon CSV export and map it onto the hrcsafe skeleton (module docstring).
 
@@ -322,79 +599,50 @@ def read_vicon_csv(path: str | Path, skeleton: Skeleton | None = None) -> ViconR
     Raises
     ------
     RecordingFormatError
-        If the file is missing or unreadable, a header line is wrong (not ``Objects``, a frame
-        rate that is not a positive number, unknown or missing segments, wrong column names or
-        units), a data row has the wrong number of columns (truncated), a cell is not a finite
-        number, a sub-frame is not 0, the frame numbers do not increase, there is no data, or
-        the info.json is not valid JSON.
+        If the file is missing, unreadable or not UTF-8 text, a header line is wrong (not
+        ``Objects``, a frame rate outside [MIN_RATE_HZ, MAX_RATE_HZ], unknown, missing or
+        misplaced segments, wrong column names or units), there are fewer than MIN_DATA_ROWS
+        data rows, a data row has the wrong number of columns (truncated), a cell is not a
+        plain finite number or lies outside its physical range (MAX_POSITION_MM,
+        MAX_ROTATION_RAD, frame numbers in [0, MAX_FRAME_NUMBER]), a sub-frame is not 0, the
+        frame numbers do not increase or jump by more than MAX_FRAME_GAP_S, the body is tracked
+        in fewer than MIN_TRACKED_ROWS consecutive frames, or the info.json is not UTF-8 JSON
+        of the expected types.
     """
     sk = skeleton or default_skeleton()
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise _fail(p, 0, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _fail(p, 0, f"cannot read the file: {exc}") from None
-    lines = text.replace("\r\n", "\n").split("\n")
+    lines = _read_text(p).replace("\r\n", "\n").split("\n")
     while lines and lines[-1].strip() == "":
         lines.pop()
     rate, segments = _parse_header(p, lines)
-    n_cols = 2 + 6 * len(segments)
     rows = lines[5:]
     if not rows:
         raise _fail(p, 5, "no data rows after the 5 header lines")
-
-    data = np.full((len(rows), n_cols), np.nan)
-    for k, row in enumerate(rows):
-        line_no = k + 6
-        cells = row.split(",")
-        if len(cells) != n_cols:
-            what = "truncated row" if len(cells) < n_cols else "row too long"
-            raise _fail(p, line_no, f"{what}: {len(cells)} columns, expected {n_cols}")
-        try:
-            data[k] = [float(c) if c.strip() else math.nan for c in cells]
-        except ValueError:
-            bad = next(c for c in cells if c.strip() and not _is_number(c))
-            col = cells.index(bad)
-            raise _fail(
-                p,
-                line_no,
-                f"column {col + 1} ({_column_name(col, segments)}): {bad!r} is not a number",
-            ) from None
-        filled = np.array([bool(c.strip()) for c in cells])
-        if not np.isfinite(data[k][filled]).all():
-            col = int(np.flatnonzero(filled & ~np.isfinite(data[k]))[0])
-            raise _fail(
-                p,
-                line_no,
-                f"column {col + 1} ({_column_name(col, segments)}): non-finite value "
-                f"{cells[col]!r}",
-            )
-        if not filled[:2].all():
-            raise _fail(p, line_no, "the Frame and Sub Frame cells must not be empty")
-    frames_f, sub = data[:, 0], data[:, 1]
-    if (frames_f != np.round(frames_f)).any():
-        k = int(np.flatnonzero(frames_f != np.round(frames_f))[0])
-        raise _fail(p, k + 6, f"frame number {frames_f[k]!r} is not an integer")
-    if (sub != 0).any():
-        k = int(np.flatnonzero(sub != 0)[0])
-        raise _fail(p, k + 6, f"sub frame {sub[k]!r}: only sub frame 0 is supported")
-    steps = np.diff(frames_f)
-    if (steps <= 0).any():
-        k = int(np.flatnonzero(steps <= 0)[0]) + 1
+    if len(rows) < MIN_DATA_ROWS:
         raise _fail(
             p,
-            k + 6,
-            f"frame {int(frames_f[k])} after frame {int(frames_f[k - 1])}: frame "
-            "numbers must increase",
+            5 + len(rows),
+            f"only {len(rows)} data rows: a recording needs at least MIN_DATA_ROWS = "
+            f"{MIN_DATA_ROWS} (the fewest samples a motion fits)",
         )
-    frames = frames_f.astype(np.int64)
+    data = _parse_rows(p, rows, segments)
+    _check_cells(p, rows, data, segments)
+    frames = _check_frames(p, data, rate)
 
     seg_block = np.stack([data[:, segments[s] : segments[s] + 6] for s in SEGMENTS], axis=1)
-    segment_valid = np.isfinite(seg_block).all(axis=2)
+    segment_valid: BoolArray = np.asarray(np.isfinite(seg_block).all(axis=2))
     seg_pos = seg_block[:, :, 3:] / 1000.0
     seg_pos_ok: BoolArray = np.asarray(np.isfinite(seg_pos).all(axis=2))
+    body: BoolArray = np.asarray(seg_pos_ok.all(axis=1))
+    tracked = _longest_tracked_run(body, frames)
+    if tracked < MIN_TRACKED_ROWS:
+        raise _fail(
+            p,
+            0,
+            f"the body is tracked (the positions of all {len(SEGMENTS)} segments present) in "
+            f"at most {tracked} consecutive frames ({int(body.sum())} of "
+            f"{len(rows)} rows): a recording needs MIN_TRACKED_ROWS = {MIN_TRACKED_ROWS}",
+        )
 
     T, J = len(rows), sk.n_joints
     positions = np.full((T, J, 3), np.nan)
@@ -427,14 +675,6 @@ def read_vicon_csv(path: str | Path, skeleton: Skeleton | None = None) -> ViconR
     )
 
 
-def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
-
-
 def _column_name(col: int, segments: dict[str, int]) -> str:
     if col < 2:
         return ("Frame", "Sub Frame")[col]
@@ -444,16 +684,82 @@ def _column_name(col: int, segments: dict[str, int]) -> str:
     return "?"
 
 
+def _finite(x: Any) -> bool:
+    """A JSON number (not a boolean) that is finite as a float."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def _numbers(x: Any, n: int | None = None) -> bool:
+    """A JSON array of finite numbers (of length ``n`` if given)."""
+    return isinstance(x, list) and (n is None or len(x) == n) and all(_finite(v) for v in x)
+
+
+def _loops(x: Any) -> bool:
+    """A list of finite numbers, or an object of such lists (one per loop)."""
+    if isinstance(x, dict):
+        return all(_numbers(v) for v in x.values())
+    return _numbers(x)
+
+
+#: The info.json keys of the data set: what each must be, and the check.
+_META_TYPES: Mapping[str, tuple[str, Callable[[Any], bool]]] = MappingProxyType(
+    {
+        "position_offset": ("3 finite numbers [m]", lambda x: _numbers(x, 3)),
+        "target_pos": ("3 finite numbers [m]", lambda x: _numbers(x, 3)),
+        "orientation_quat": (
+            "4 finite numbers, not all 0 (a quaternion)",
+            lambda x: _numbers(x, 4) and any(v != 0 for v in x),
+        ),
+        "scale": ("a finite number > 0", lambda x: _finite(x) and x > 0),
+        "keyframes": (
+            "a list of frame numbers (integers >= 0)",
+            lambda x: (
+                isinstance(x, list)
+                and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in x)
+            ),
+        ),
+        "loop_amplitudes": ("a list of finite numbers, or an object of such lists", _loops),
+        "loop_speeds": ("a list of finite numbers, or an object of such lists", _loops),
+        "loop_amplitude_std_factor": ("a finite number", _finite),
+        "loop_speed_std_factor": ("a finite number", _finite),
+        "first_placing_hand": ("'left' or 'right'", lambda x: x in ("left", "right")),
+        "object_holding_hand": ("'left' or 'right'", lambda x: x in ("left", "right")),
+    }
+)
+
+
+def _check_meta(info: Path, meta: Any) -> None:
+    """Refuse an info.json that is not an object or has a known key of the wrong type."""
+    if not isinstance(meta, dict):
+        raise _fail(info, 1, f"info file must hold a JSON object, found {type(meta).__name__}")
+    for key, (expected, ok) in _META_TYPES.items():
+        if key in meta and not ok(meta[key]):
+            raise _fail(info, 0, f"info file: {key!r} = {repr(meta[key])[:60]} is not {expected}")
+
+
 def _read_meta(csv: Path) -> Mapping[str, Any]:
     info = csv.with_name(csv.stem + ".info.json")
     if not info.is_file():
         return MappingProxyType({})
     try:
-        meta = json.loads(info.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise _fail(info, getattr(exc, "lineno", 0), f"invalid info file: {exc}") from None
-    if not isinstance(meta, dict):
-        raise _fail(info, 1, "info file must hold a JSON object")
+        raw = info.read_bytes()
+    except OSError as exc:
+        raise _fail(info, 0, f"cannot read the info file: {exc}") from None
+    try:
+        meta = json.loads(raw.decode("utf-8-sig"))
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise _fail(info, line, "invalid info file: not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise _fail(info, exc.lineno, f"invalid info file: {exc}") from None
+    except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits, deep nesting
+        raise _fail(info, 0, f"invalid info file: {exc}") from None
+    _check_meta(info, meta)
     return MappingProxyType(meta)
 
 

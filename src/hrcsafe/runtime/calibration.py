@@ -41,6 +41,7 @@ def calibrate_cell(
     marker_in_robot: RigidTransform,
     skeleton: Skeleton,
     variances: Mapping[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]],
+    body: np.ndarray | None = None,
 ) -> tuple[Calibration, dict[str, CalibrationResult]]:
     """The :class:`Calibration` of a cell from frames of the person standing still.
 
@@ -57,6 +58,9 @@ def calibrate_cell(
     variances : Mapping[str, (position_var, quaternion_var)]
         Each camera's measurement variances (camera frame; see
         :class:`~hrcsafe.tracking.settings.FusionCamera`).
+    body : BoolArray, shape (J,), optional
+        The joints the person's body has (the hidden-body-part rule bounds them when hidden;
+        default: every joint).
 
     Returns
     -------
@@ -100,4 +104,10 @@ def calibrate_cell(
         )
         for cid in standing
     }
-    return Calibration(cameras, bones, tracked), secondary
+    if body is not None:
+        body = np.asarray(body, dtype=bool)
+        if body.shape != (skeleton.n_joints,):
+            raise CalibrationError(
+                f"body must be {skeleton.n_joints} booleans (one per joint), got {body.shape}"
+            )
+    return Calibration(cameras, bones, tracked, body), secondary

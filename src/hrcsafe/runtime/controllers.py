@@ -54,16 +54,12 @@ def build_controller(
     ssm, zones : SsmSettings, ZoneSettings, optional
         The baselines' settings (defaults when not given).
     """
-    if name == "cbf":
-        barrier = barrier_from_settings(robot, skeleton, settings)
-        return SafetyFilter(robot, settings, [barrier]), None
-    if name == "none":
-        return SafetyFilter(robot, settings), None
+    if name not in CONTROLLERS:
+        raise ConfigError("controller", name, f"one of {', '.join(CONTROLLERS)}")
+    barriers = [barrier_from_settings(robot, skeleton, settings)] if name == "cbf" else []
+    safety = SafetyFilter(robot, settings, barriers, joints_per_person=skeleton.n_joints)
     if name == "ssm":
-        law = SpeedSeparationMonitor(robot, skeleton, ssm or SsmSettings(), path_speed)
-        return SafetyFilter(robot, settings), law
+        return safety, SpeedSeparationMonitor(robot, skeleton, ssm or SsmSettings(), path_speed)
     if name == "zones":
-        return SafetyFilter(robot, settings), SafetyZones(
-            robot, skeleton, zones or ZoneSettings(), path_speed
-        )
-    raise ConfigError("controller", name, f"one of {', '.join(CONTROLLERS)}")
+        return safety, SafetyZones(robot, skeleton, zones or ZoneSettings(), path_speed)
+    return safety, None

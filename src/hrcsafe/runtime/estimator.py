@@ -12,15 +12,14 @@ acts on, at the runtime's time ``t``:
 2. **The estimate** at ``t`` (frames are stamped on the sensors' clock, ``sensor_offset_s``
    ahead of the runtime's) is *invalid* when the bank says so: no frame for
    ``fusion.timeout_s``; the filter then brakes.
-3. **Hidden body parts.**  A joint that was tracked at set-up but has timed out (hidden from
-   every camera, e.g. the far arm behind the torso when one camera is lost) is bounded by the
-   skeleton: it lies within the sum of the reference bone lengths (Skeleton Bones) from its
-   nearest still-tracked ancestor.  If that bound comes within ``ds + stop_margin_m`` of the
-   robot, the state is invalid and the robot brakes; otherwise the joint's capsules are left
-   out of this cycle's barriers (they cannot be near the robot).  A body part that vanishes
-   *near* the robot is never silently dropped.
-4. **Skeleton Bones** (:func:`~hrcsafe.human.bones.correct_bones`) restores the reference bone
+3. **Skeleton Bones** (:func:`~hrcsafe.human.bones.correct_bones`) restores the reference bone
    lengths of the valid joints.
+4. **Hidden body parts** (:mod:`hrcsafe.runtime.hidden_parts`).  A joint of the person's body
+   that no camera gives (hidden from every camera, e.g. the far arm behind the torso when one
+   camera is lost, or never seen at all) is placed at its nearest tracked joint and inflated
+   by the bone lengths between them: the barrier keeps the robot away from wherever it can
+   be.  A body part that vanishes is never silently dropped, and never stops the robot by
+   itself either.
 
 No ground truth enters here; the simulator scores the estimates after the run.
 """
@@ -34,11 +33,11 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.geometry.capsules import point_capsule_distance
 from hrcsafe.human.bones import BoneReference, correct_bones
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
+from hrcsafe.runtime.hidden_parts import HiddenPartBound
 from hrcsafe.runtime.settings import EstimatorSettings
 from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
@@ -49,10 +48,6 @@ from hrcsafe.tracking.stuck import FrozenFrameFilter
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-#: Reach [m] assumed for a bone whose reference length is unknown (never seen at set-up), in the
-#: hidden-body-part bound.
-UNKNOWN_BONE_REACH_M = 0.5
 
 
 class Calibration(NamedTuple):
@@ -66,12 +61,16 @@ class Calibration(NamedTuple):
     bones : BoneReference
         Skeleton Bones reference lengths.
     tracked : BoolArray, shape (J,)
-        Joints seen during set-up (the joints the hidden-body-part rule watches).
+        Joints seen during set-up.
+    body : BoolArray, shape (J,), optional
+        The joints the person's body has, bounded when hidden (default: every joint of the
+        skeleton; an upper-body recording has no legs).
     """
 
     cameras: Mapping[str, FusionCamera]
     bones: BoneReference
     tracked: BoolArray
+    body: BoolArray | None = None
 
 
 class EstimatorCounters(NamedTuple):
@@ -85,8 +84,8 @@ class EstimatorCounters(NamedTuple):
         The filter bank's counters (received, applied, dropped, rejected...).
     stuck_frames_dropped : Mapping[str, int]
         Per camera, frames dropped as repeats of the previous one.
-    hidden_part_brake_ticks : int
-        Estimates made invalid by the hidden-body-part rule.
+    hidden_part_estimates : int
+        Valid estimates in which the hidden-body-part rule bounded a hidden joint.
     bones_corrections : int
         Bones corrected by Skeleton Bones.
     invalid_s : float
@@ -96,18 +95,9 @@ class EstimatorCounters(NamedTuple):
     frames: int
     bank: TrackerCounters
     stuck_frames_dropped: Mapping[str, int]
-    hidden_part_brake_ticks: int
+    hidden_part_estimates: int
     bones_corrections: int
     invalid_s: float
-
-
-def hidden_part_reach(skeleton: Skeleton, bones: BoneReference) -> FloatArray:
-    """Per joint, the reference length [m] of the bone ending at it
-    (:data:`UNKNOWN_BONE_REACH_M` where the reference is unknown; 0 at the root)."""
-    lengths = np.asarray(bones.lengths, dtype=float).copy()
-    lengths[~np.isfinite(lengths)] = UNKNOWN_BONE_REACH_M
-    lengths[skeleton.parents < 0] = 0.0
-    return lengths
 
 
 class HumanStateEstimator:
@@ -118,13 +108,13 @@ class HumanStateEstimator:
     skeleton : Skeleton
         The tracked skeleton.
     robot : RobotModel
-        The arm (its capsules bound hidden body parts).
+        The arm.
     calibration : Calibration
         Camera transforms and covariances, bone reference, tracked joints.
     settings : EstimatorSettings
         Skeleton Bones, the hidden-part margin, the bank's timing, gates and process models.
     ds : float
-        The safety filter's :math:`D_s` [m] (the hidden-body-part rule's margin adds to it).
+        The safety filter's :math:`D_s` [m] (kept for the callers' symmetry with the filter).
     sources : sequence of SkeletonSource
         Where :meth:`update` takes frames from.
     sensor_offset_s : float
@@ -156,12 +146,17 @@ class HumanStateEstimator:
             gates=settings.gates,
             fusion=settings.fusion,
         )
-        self._reach = hidden_part_reach(skeleton, calibration.bones)
+        body = calibration.body
+        if body is None:
+            body = np.ones(skeleton.n_joints, dtype=bool)
+        self.hidden_parts = HiddenPartBound(
+            skeleton, calibration.bones, body, settings.hidden_part_margin_m
+        )
         self._frozen = FrozenFrameFilter()
         self._last_t = 0.0
         self._invalid_s = 0.0
         self._frames = 0
-        self._hidden_brakes = 0
+        self._hidden_bounded = 0
         self._bones_corrected = 0
 
     @property
@@ -171,17 +166,19 @@ class HumanStateEstimator:
             frames=self._frames,
             bank=self.bank.counters,
             stuck_frames_dropped=MappingProxyType(dict(self._frozen.dropped)),
-            hidden_part_brake_ticks=self._hidden_brakes,
+            hidden_part_estimates=self._hidden_bounded,
             bones_corrections=self._bones_corrected,
             invalid_s=self._invalid_s,
         )
 
-    def process(self, frames: Iterable[SkeletonFrame]) -> None:
-        """Fuse ``frames`` in the order given (stuck and malformed frames dropped, counted)."""
+    def process(self, frames: Iterable[SkeletonFrame], now: float | None = None) -> None:
+        """Fuse ``frames`` in the order given (stuck, malformed, out-of-order frames dropped,
+        counted; with ``now`` [s, sensors' clock] frames stamped after it by more than
+        ``tracking.fusion.future_tolerance_s`` are dropped too)."""
         for f in frames:
             self._frames += 1
             if not self._frozen.is_frozen(f):
-                self.bank.process_or_drop(f)
+                self.bank.process_or_drop(f, now)
 
     def update(self, t: float, q: FloatArray) -> HumanState:
         """Take the frames that have arrived by runtime time ``t`` [s] from every source (in
@@ -191,27 +188,23 @@ class HumanStateEstimator:
         for src in self.sources:
             arrived.extend(src.poll(tau))
         arrived.sort(key=lambda f: f.arrival)
-        self.process(arrived)
+        self.process(arrived, tau)
         return self.estimate(t, q)
 
     def estimate(self, t: float, q: FloatArray) -> HumanState:
-        """The human state at runtime time ``t`` [s] for the robot at joint positions ``q``
-        (steps 2-4 of the module docstring)."""
+        """The human state at runtime time ``t`` [s] (steps 2-4 of the module docstring;
+        ``q``, the robot's joint positions [rad], is part of the perception interface)."""
         est = self.bank.estimate(t + self.sensor_offset_s)
         dt = max(0.0, t - self._last_t)
         self._last_t = t
-        if est.valid:
-            missing = self.calibration.tracked & ~est.joint_valid
-            if missing.any() and self._hidden_part_near_robot(est, missing, q):
-                self._hidden_brakes += 1
-                return self._invalid(t, dt)
         if not est.valid:
-            return self._invalid(t, dt)
+            self._invalid_s += dt
+            return HumanState.invalid(t, self.skeleton.n_joints, est.reason)
         pos, n_corr = correct_bones(
             est.positions, est.joint_valid, self.calibration.bones, self.settings.bones_epsilon_m
         )
         self._bones_corrected += n_corr
-        return HumanState(
+        state = HumanState(
             t,
             True,
             pos,
@@ -222,26 +215,7 @@ class HumanStateEstimator:
             est.alpha,
             est.joint_valid,
         )
-
-    def _invalid(self, t: float, dt: float) -> HumanState:
-        self._invalid_s += dt
-        return HumanState.invalid(t, self.skeleton.n_joints)
-
-    def _hidden_part_near_robot(self, est: HumanState, missing: BoolArray, q: FloatArray) -> bool:
-        """Could a timed-out joint be within ``ds + stop_margin_m`` of the robot?"""
-        sk = self.skeleton
-        a, b = self.robot.capsules_at(q)
-        r = self.robot.capsules.radius
-        limit = self.ds + self.settings.stop_margin_m
-        for j in np.flatnonzero(missing):
-            reach = 0.0
-            k = int(j)
-            while k >= 0 and not est.joint_valid[k]:
-                reach += float(self._reach[k])
-                k = int(sk.parents[k])
-            if k < 0:
-                return True  # nothing of this branch is tracked: no bound
-            d = point_capsule_distance(est.positions[k][None, :], a, b, r)
-            if float(np.min(d)) - reach < limit:
-                return True
-        return False
+        bounded = self.hidden_parts.bound(state)
+        if bounded is not state:
+            self._hidden_bounded += 1
+        return bounded

@@ -14,9 +14,24 @@ fallback when there is none.  Three ways out of a cycle, the :class:`Command`'s 
     (:func:`~hrcsafe.control.braking.fallback_acceleration`).  Normal operation resumes as
     soon as a QP is feasible again.
 ``brake``
-    The human state cannot be used (tracker timeout, non-finite values): the robot brakes to a
-    stop at its deceleration limit (:func:`~hrcsafe.control.braking.brake_acceleration`).  A
-    safety controller never keeps going on bad data.
+    The human state cannot be used (tracker timeout, a hidden body part near the robot, a
+    malformed, non-finite, out-of-range or stale state), or the cycle failed (an exception, a
+    solution that breaks the command contract): the robot brakes to a stop at its
+    deceleration limit (:func:`~hrcsafe.control.braking.brake_acceleration`).  A safety
+    controller never keeps going on bad data.
+``stop``
+    The joint state itself cannot be used (wrong shape, not finite, beyond what the arm can
+    reach): no command can be computed from it, and the runtime calls the robot's own
+    :meth:`~hrcsafe.robot.interface.Robot.stop` (``qdd`` is zero).
+
+**The command contract**, checked every cycle: ``qdd`` is finite; in ``qp`` mode the solution
+meets every bound (:math:`\alpha`, :math:`\beta`, the position limits) and every barrier row
+within :data:`CONTRACT_TOL` (a row that is not finite counts as violated); ``fallback`` and
+``brake`` oppose each joint's velocity and never exceed it (they never speed a joint up).  The
+velocity bound :math:`\beta` is at most the arm's own limit per joint (a larger setting is
+clamped, with a warning), and the position limits keep the braking distance
+(:mod:`hrcsafe.control.limits`).  Any exception inside a cycle is caught, logged and counted
+(:attr:`SafetyFilter.errors`), and the robot brakes.
 
 The filter never sees ground truth: it acts on the :class:`HumanState` it is given (one
 person, or several stacked: see :mod:`hrcsafe.control.barriers`).  Speed (``docs/performance.md``):
@@ -34,7 +49,12 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.control._kernels import human_is_finite
+from hrcsafe.control._kernels import (
+    HUMAN_NON_FINITE,
+    HUMAN_OK,
+    HumanLimits,
+    human_check,
+)
 from hrcsafe.control.barriers import Barrier, BarrierRows
 from hrcsafe.control.braking import brake_acceleration, fallback_acceleration
 from hrcsafe.control.limits import JointLimit, JointLimits
@@ -48,17 +68,30 @@ from hrcsafe.control.nominal import (
 from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost, joint_cost
 from hrcsafe.control.solver import QPSolution, make_solver
 from hrcsafe.errors import ConfigError
-from hrcsafe.human.state import HumanState
+from hrcsafe.human.state import HumanState, checked_state
 from hrcsafe.robot.model import RobotKinematics, RobotModel
 from hrcsafe.settings import ControllerSettings
 
 FloatArray = NDArray[np.float64]
-Mode = Literal["qp", "fallback", "brake"]
+Mode = Literal["qp", "fallback", "brake", "stop"]
 
 log = logging.getLogger("hrcsafe.runtime")
 
 #: The nominal command types (a nominal that is none of them is a policy).
 _COMMANDS = (CartesianAcceleration, JointAcceleration, JointVelocity)
+
+#: The largest magnitudes of a valid joint's motion that the filter takes as a measurement of
+#: a person (beyond them the state is refused and the robot brakes): 50 m from the robot base,
+#: 20 m/s (ten times the 2 m/s of a fast walk or arm swing), 1000 m/s^2, 1000 rad/s,
+#: 1e5 rad/s^2.  Anything larger is a sensor, calibration or estimation failure.
+HUMAN_LIMITS = HumanLimits(position=50.0, velocity=20.0, acceleration=1e3, omega=1e3, alpha=1e5)
+#: Largest constraint violation [rad/s^2, or the row's units] of a QP solution accepted as
+#: meeting the command contract (DAQP's solutions meet their constraints to about 1e-12).
+CONTRACT_TOL = 1e-6
+#: How far [rad] a measured joint position may lie beyond the arm's position limits, and how
+#: many times its speed limit a measured speed may be, before the joint state is refused.
+JOINT_STATE_TOL_RAD = 0.1
+JOINT_SPEED_FACTOR = 2.0
 
 
 class Command(NamedTuple):
@@ -68,7 +101,7 @@ class Command(NamedTuple):
     ----------
     qdd : FloatArray, shape (nv,)
         Commanded joint accelerations [rad/s^2], held until the next cycle. Always finite.
-    mode : {"qp", "fallback", "brake"}
+    mode : {"qp", "fallback", "brake", "stop"}
         Which branch produced it (see the module docstring).
     reason : str
         Why a fallback or brake happened ("" in ``qp`` mode).
@@ -81,8 +114,9 @@ class Command(NamedTuple):
         The QP that was solved (``None`` when braking).
     solution : QPSolution or None
         Its solution.
-    kinematics : RobotKinematics
-        The robot's kinematics the cycle was computed for.
+    kinematics : RobotKinematics or None
+        The robot's kinematics the cycle was computed for (``None`` when they could not be
+        computed: mode ``stop``, or an exception before them).
     cycle_us : float
         Compute time of the whole cycle [us].
     """
@@ -94,7 +128,7 @@ class Command(NamedTuple):
     rows: tuple[BarrierRows, ...]
     problem: QPProblem | None
     solution: QPSolution | None
-    kinematics: RobotKinematics
+    kinematics: RobotKinematics | None
     cycle_us: float
 
 
@@ -106,16 +140,30 @@ class SafetyFilter:
     robot : RobotModel
         The arm and its capsules.
     settings : ControllerSettings
-        Period, damping, the braking laws and (for the default limits) ``alpha``, ``beta``,
-        ``dt``.
+        Period, damping, the braking laws, the human state's largest age and the joint limits'
+        ``alpha``, ``beta`` (clamped per joint to the arm's speed limit), ``dt``.
     barriers : sequence of Barrier
         The barriers whose rows the QP keeps (none: the nominal controller alone, the
         ``none`` controller).
     limits : sequence of JointLimit, optional
-        The joint limits (default: :class:`~hrcsafe.control.limits.JointLimits`, eq. 17's
-        acceleration bound ``alpha`` and velocity bound ``beta``).
+        Further joint limits; the arm's own (:class:`~hrcsafe.control.limits.JointLimits`:
+        eq. 17's ``alpha`` and ``beta`` and the position limits with braking distance) always
+        apply.
     solver : str
         ``"daqp"`` or ``"qpsolvers:<backend>"``.
+    joints_per_person : int
+        Joints of one person's skeleton (a human state must have a multiple of it).
+
+    Attributes
+    ----------
+    fallback_steps, brake_steps, stop_steps : int
+        Cycles that ended in each mode.
+    errors : int
+        Cycles in which an exception was caught (the robot braked).
+    contract_violations : int
+        QP solutions refused by the command contract (the filter fell back).
+    beta : FloatArray, shape (nv,)
+        The velocity bound per joint [rad/s] after clamping to the arm's limits.
     """
 
     def __init__(
@@ -123,22 +171,44 @@ class SafetyFilter:
         robot: RobotModel,
         settings: ControllerSettings,
         barriers: Sequence[Barrier] = (),
-        limits: Sequence[JointLimit] | None = None,
+        limits: Sequence[JointLimit] = (),
         *,
         solver: str = "daqp",
+        joints_per_person: int = 1,
     ) -> None:
         if not isinstance(settings, ControllerSettings):
             raise ConfigError("controller", settings, "a ControllerSettings")
+        if not (isinstance(joints_per_person, int) and joints_per_person >= 1):
+            raise ConfigError("joints_per_person", joints_per_person, "an integer >= 1")
         self.robot = robot
         self.settings = settings
         self.barriers = tuple(barriers)
-        self.limits = tuple(
-            limits if limits is not None else (JointLimits(settings.alpha, settings.beta),)
-        )
+        self.beta = np.minimum(settings.beta, robot.qd_limit)
+        if (self.beta < settings.beta).any():
+            log.warning(
+                "controller.beta = %g rad/s exceeds the speed limit of %s joints %s: clamped "
+                "to %s rad/s",
+                settings.beta,
+                robot.name,
+                np.flatnonzero(self.beta < settings.beta).tolist(),
+                np.round(self.beta, 4).tolist(),
+            )
+        arm = JointLimits(settings.alpha, self.beta, robot.q_lower, robot.q_upper)
+        self.limits: tuple[JointLimit, ...] = (arm, *limits)
         self.solver = make_solver(solver)
+        self.joints_per_person = joints_per_person
         self.fallback_steps = 0
         self.brake_steps = 0
+        self.stop_steps = 0
+        self.errors = 0
+        self.contract_violations = 0
         self._last_mode: Mode = "qp"
+        nv = robot.nv
+        self._q_lo = robot.q_lower - JOINT_STATE_TOL_RAD
+        self._q_hi = robot.q_upper + JOINT_STATE_TOL_RAD
+        self._qd_max = JOINT_SPEED_FACTOR * robot.qd_limit
+        self._zero = np.zeros(nv)
+        self._zero.flags.writeable = False
 
     def _note(self, mode: Mode, t: float, count: int, reason: str) -> None:
         """Log a change of mode once (a warning), every further cycle at debug level."""
@@ -163,6 +233,55 @@ class SafetyFilter:
             "nominal", nominal, "a CartesianAcceleration, JointAcceleration or JointVelocity"
         )
 
+    def joint_state_problem(self, q: object, qd: object) -> str:
+        """Why the joint state ``(q, qd)`` cannot be used ("" when it can): ``nv`` finite
+        positions within the arm's limits (:data:`JOINT_STATE_TOL_RAD`) and ``nv`` finite
+        velocities within :data:`JOINT_SPEED_FACTOR` times its speed limits."""
+        nv = self.robot.nv
+        for name, x in (("q", q), ("qd", qd)):
+            if not isinstance(x, np.ndarray) or x.shape != (nv,) or x.dtype.kind not in "fiu":
+                shape = getattr(x, "shape", type(x).__name__)
+                return f"joint state {name} must be {nv} real numbers, got shape {shape}"
+            if not np.isfinite(x).all():
+                return f"joint state {name} is not finite: {x.tolist()}"
+        assert isinstance(q, np.ndarray) and isinstance(qd, np.ndarray)  # for mypy
+        if ((q < self._q_lo) | (q > self._q_hi)).any():
+            return f"joint positions {q.tolist()} beyond the arm's limits"
+        if (np.abs(qd) > self._qd_max).any():
+            return f"joint speeds {qd.tolist()} beyond {JOINT_SPEED_FACTOR} x the arm's limits"
+        return ""
+
+    def human_problem(self, t: float, human: object) -> tuple[HumanState | None, str]:
+        """The human state as the filter uses it, or ``(None, why it cannot be used)``:
+        valid, well formed (:func:`~hrcsafe.human.state.checked_state`), not older than
+        ``max_human_age_s`` at ``t``, and every valid joint finite and within
+        :data:`HUMAN_LIMITS`."""
+        if isinstance(human, HumanState) and not human.valid:
+            return None, human.reason or "human state invalid"
+        checked = checked_state(human, self.joints_per_person)
+        if isinstance(checked, str):
+            return None, f"malformed human state: {checked}"
+        age = t - checked.stamp
+        if not age <= self.settings.max_human_age_s:
+            return None, (
+                f"stale human state: {age:.3f} s old "
+                f"(max_human_age_s = {self.settings.max_human_age_s} s)"
+            )
+        code = human_check(
+            checked.positions,
+            checked.velocities,
+            checked.accelerations,
+            checked.omega,
+            checked.alpha,
+            checked.joint_valid,
+            HUMAN_LIMITS,
+        )
+        if code == HUMAN_OK:
+            return checked, ""
+        if code == HUMAN_NON_FINITE:
+            return None, "non-finite human state"
+        return None, f"human state out of range (limits {HUMAN_LIMITS})"
+
     def step(
         self,
         t: float,
@@ -174,6 +293,9 @@ class SafetyFilter:
         speed_scale: float = 1.0,
     ) -> Command:
         """One safety cycle at time ``t`` [s] for the joint state ``(q, qd)``.
+
+        Never raises: whatever goes wrong inside the cycle ends in a ``brake`` (or, when the
+        joint state itself is unusable, a ``stop``) command.
 
         Parameters
         ----------
@@ -191,67 +313,76 @@ class SafetyFilter:
             such as SSM); a policy is held (scale 0) while the filter brakes.
         """
         t0 = time.perf_counter_ns()
+        why = self.joint_state_problem(q, qd)
+        if why:
+            return self._stop(t0, t, why)
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        qd = np.ascontiguousarray(qd, dtype=np.float64)
+        kin: RobotKinematics | None = None
+        try:
+            kin = self.robot.kinematics(q, qd)
+            return self._cycle(t0, t, kin, human, nominal, speed_scale)
+        except Exception as exc:  # a safety cycle never raises: it brakes
+            self.errors += 1
+            log.error("t=%.3f s: exception in the safety cycle, braking", t, exc_info=True)
+            return self._brake(t0, t, qd, f"{type(exc).__name__} in the safety cycle: {exc}", kin)
+
+    def _cycle(
+        self,
+        t0: int,
+        t: float,
+        kin: RobotKinematics,
+        human_in: HumanState,
+        nominal: NominalCommand | NominalPolicy,
+        speed_scale: float,
+    ) -> Command:
         s = self.settings
-        kin = self.robot.kinematics(q, qd)
         qd = kin.qd
-        human_ok = human.valid and human_is_finite(
-            human.positions,
-            human.velocities,
-            human.accelerations,
-            human.omega,
-            human.alpha,
-            human.joint_valid,
-        )
+        human, why = self.human_problem(t, human_in)
+        if not (0.0 <= speed_scale <= 1.0):
+            why = why or f"speed scale {speed_scale} outside [0, 1]"
         if isinstance(nominal, _COMMANDS):
             command = nominal
         else:
             # the policy does not advance while the robot brakes for an unusable human state
-            command = nominal.command(t, kin, speed_scale if human_ok else 0.0)
-        if not human_ok:
-            self.brake_steps += 1
-            reason = (
-                "human state invalid (tracker timeout)"
-                if not human.valid
-                else "non-finite human state"
-            )
-            self._note("brake", t, self.brake_steps, reason)
-            return Command(
-                brake_acceleration(qd, s),
-                "brake",
-                reason,
-                command,
-                (),
-                None,
-                None,
-                kin,
-                (time.perf_counter_ns() - t0) / 1e3,
-            )
+            command = nominal.command(t, kin, 0.0 if why else speed_scale)
+        if human is None or why:
+            return self._brake(t0, t, qd, why, kin, command)
         rows = tuple([b.rows(kin, human) for b in self.barriers])
         H, f = self._cost(command, kin)
         dt = s.qp_dt
         problem = assemble(
             H,
             f,
-            [lim.bounds(qd, dt) for lim in self.limits],
+            [lim.bounds(kin.q, qd, dt) for lim in self.limits],
             [(r.A, r.upper, r.names if r.n else ()) for r in rows],
         )
         solution: QPSolution | None
         violated = [r for r in rows if r.n_violated]
         if violated:
             solution = None
-            reason = "barrier violated (h <= 0): " + ", ".join(
+            reason = "barrier violated (h <= 0 or a row not finite): " + ", ".join(
                 self.robot.capsules.names[r.links[k]]
                 for r in violated
                 for k in np.flatnonzero(r.violated)
             )
         else:
             solution = self.solver.solve(problem)
-            reason = "" if solution.ok and np.isfinite(solution.x).all() else "QP infeasible"
+            if not solution.ok:
+                reason = "QP infeasible"
+            elif not (solution.max_violation <= CONTRACT_TOL and np.isfinite(solution.x).all()):
+                self.contract_violations += 1
+                reason = (
+                    f"QP solution breaks the command contract (violation "
+                    f"{solution.max_violation:.3g} > {CONTRACT_TOL})"
+                )
+            else:
+                reason = ""
         if reason or solution is None:
             self.fallback_steps += 1
             self._note("fallback", t, self.fallback_steps, reason)
             return Command(
-                fallback_acceleration(qd, s),
+                _never_faster(fallback_acceleration(qd, s), qd, s.period),
                 "fallback",
                 reason,
                 command,
@@ -273,3 +404,53 @@ class SafetyFilter:
             kin,
             (time.perf_counter_ns() - t0) / 1e3,
         )
+
+    def _brake(
+        self,
+        t0: int,
+        t: float,
+        qd: FloatArray,
+        reason: str,
+        kin: RobotKinematics | None,
+        command: NominalCommand | None = None,
+    ) -> Command:
+        self.brake_steps += 1
+        self._note("brake", t, self.brake_steps, reason)
+        qdd = _never_faster(brake_acceleration(qd, self.settings), qd, self.settings.period)
+        return Command(
+            qdd,
+            "brake",
+            reason,
+            command if command is not None else JointAcceleration(self._zero),
+            (),
+            None,
+            None,
+            kin,
+            (time.perf_counter_ns() - t0) / 1e3,
+        )
+
+    def _stop(self, t0: int, t: float, reason: str) -> Command:
+        self.stop_steps += 1
+        self._note("stop", t, self.stop_steps, reason)
+        return Command(
+            self._zero,
+            "stop",
+            reason,
+            JointAcceleration(self._zero),
+            (),
+            None,
+            None,
+            None,
+            (time.perf_counter_ns() - t0) / 1e3,
+        )
+
+
+def _never_faster(qdd: FloatArray, qd: FloatArray, period: float) -> FloatArray:
+    """The contract of ``fallback`` and ``brake``: each joint's command opposes its velocity
+    and at most stops it within the period, :math:`-|\\dot q|/T \\le \\ddot q\\,
+    \\mathrm{sign}(\\dot q) \\le 0` (zero for a joint at rest)."""
+    stop = np.abs(qd) / period
+    out = np.where(qd > 0, np.clip(qdd, -stop, 0.0), np.where(qd < 0, np.clip(qdd, 0.0, stop), 0.0))
+    if not np.isfinite(out).all():  # unreachable for a checked joint state; never send it
+        return np.zeros_like(qd)
+    return out

@@ -16,10 +16,21 @@ Between steps the runtime waits on its clock (:mod:`hrcsafe.runtime.clock`): a w
 sleeps, the simulator's clock integrates the simulated arm.  Every safety decision (brake,
 fallback, hidden body part, timeout) is taken in the filter and the estimator, so a simulated
 and a real cell behave the same.
+
+**Nothing stops the runtime but its end.**  An exception in the perception makes the human
+state invalid (the filter brakes); one in the speed scaling makes the scale 0; the filter
+never raises (it brakes); a filter cycle in mode ``stop`` (an unusable joint state) and any
+exception from the robot call :meth:`~hrcsafe.robot.interface.Robot.stop`.  A **deadline
+monitor** counts the filter cycles over their deadline (compute time, or the lateness of the
+cycle's start, longer than the optimizer period); ``max_overruns`` consecutive ones stop the
+robot until a cycle is on time again.  Every such event is logged and counted
+(:class:`RuntimeStats`).  If the runtime itself stalls or dies, the robot's watchdog stops the
+arm (``LoopSettings.watchdog_s``).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from typing import NamedTuple, Protocol
@@ -36,6 +47,8 @@ from hrcsafe.runtime.filter import Command, SafetyFilter
 from hrcsafe.settings import ControllerSettings, LoopSettings, check_rates
 
 FloatArray = NDArray[np.float64]
+
+log = logging.getLogger("hrcsafe.runtime")
 
 #: ``on_cycle(t, command, human)``: called after every safety-filter cycle.
 CycleObserver = Callable[[float, Command, HumanState], None]
@@ -58,12 +71,15 @@ class Schedule(NamedTuple):
         One step [s].
     perception_every, filter_every, bridge_every : int
         Periods of the perception, the safety filter and the bridge [steps].
+    max_overruns : int
+        Consecutive filter cycles over their deadline that stop the robot.
     """
 
     step_s: float
     perception_every: int
     filter_every: int
     bridge_every: int
+    max_overruns: int = 3
 
     @staticmethod
     def of(loop: LoopSettings, controller: ControllerSettings) -> Schedule:
@@ -73,7 +89,9 @@ class Schedule(NamedTuple):
         dt = loop.sim_dt
         every_filter = round(controller.period / dt)
         every_track = round(loop.tracker_period / dt) if loop.tracker_period > 0 else every_filter
-        return Schedule(dt, every_track, every_filter, round(loop.bridge_period / dt))
+        return Schedule(
+            dt, every_track, every_filter, round(loop.bridge_period / dt), loop.max_overruns
+        )
 
     def next_step(self, k: int) -> int:
         """The first step after ``k`` at which a task is due."""
@@ -94,11 +112,20 @@ class RuntimeStats(NamedTuple):
     perception_updates, filter_cycles, bridge_ticks : int
         Task runs.
     modes : dict
-        Filter cycles per mode (``qp``, ``fallback``, ``brake``).
+        Filter cycles per mode (``qp``, ``fallback``, ``brake``, ``stop``).
     late_ticks : int
         Ticks that started more than one step after they were due (wall clock).
     skipped_steps : int
         Steps skipped to catch up with a wall clock after a late tick.
+    overruns : int
+        Filter cycles over their deadline.
+    overrun_stops : int
+        Times ``max_overruns`` consecutive overruns stopped the robot.
+    robot_stops : int
+        Calls of the robot's ``stop()`` (``stop`` cycles, overruns, robot errors).
+    errors : dict
+        Exceptions caught per task (``perception``, ``speed_scaling``, ``robot``; the filter's
+        own are in ``SafetyFilter.errors``).
     """
 
     steps: int
@@ -108,6 +135,10 @@ class RuntimeStats(NamedTuple):
     modes: dict[str, int]
     late_ticks: int
     skipped_steps: int
+    overruns: int
+    overrun_stops: int
+    robot_stops: int
+    errors: dict[str, int]
 
 
 class SafetyRuntime:
@@ -154,7 +185,14 @@ class SafetyRuntime:
         self.command: Command | None = None
         self._pending: FloatArray | None = None
         self._counts = {"perception": 0, "filter": 0, "bridge": 0}
-        self._modes = {"qp": 0, "fallback": 0, "brake": 0}
+        self._modes = {"qp": 0, "fallback": 0, "brake": 0, "stop": 0}
+        self._errors = {"perception": 0, "speed_scaling": 0, "robot": 0}
+        self._late_s = 0.0
+        self._overrun_streak = 0
+        self._overruns = 0
+        self._overrun_stops = 0
+        self._robot_stops = 0
+        self._stopped = False
 
     def set_nominal(self, nominal: NominalPolicy | NominalCommand) -> None:
         """Follow ``nominal`` from the next filter cycle on."""
@@ -165,24 +203,91 @@ class SafetyRuntime:
         sch = self.schedule
         t = k * sch.step_s
         if k % sch.perception_every == 0:
-            self.human = self.perception.update(t, self.robot.state().q)
+            self.human = self._perceive(t)
             self._counts["perception"] += 1
         if k % sch.filter_every == 0:
-            human = self.human
-            if human is None:  # no perception yet: the filter brakes on it
-                human = HumanState.invalid(t, 1)
-            js = self.robot.state()
-            scale = 1.0 if self.speed_scaling is None else self.speed_scaling.scale(t, js.q, human)
-            cmd = self.safety_filter.step(t, js.q, js.qd, human, self.nominal, speed_scale=scale)
-            self.command = cmd
-            self._pending = cmd.qdd
-            self._counts["filter"] += 1
-            self._modes[cmd.mode] += 1
-            if self.on_cycle is not None:
-                self.on_cycle(t, cmd, human)
+            self._filter(t)
         if k % sch.bridge_every == 0 and self._pending is not None:
-            self.robot.command(self._pending)
-            self._counts["bridge"] += 1
+            try:
+                self.robot.command(self._pending)
+                self._counts["bridge"] += 1
+            except Exception:
+                self._robot_failed(t, "command")
+
+    def _perceive(self, t: float) -> HumanState:
+        try:
+            return self.perception.update(t, self.robot.state().q)
+        except Exception as exc:
+            self._errors["perception"] += 1
+            log.error("t=%.3f s: exception in the perception", t, exc_info=True)
+            return HumanState.invalid(t, 1, f"perception failed: {type(exc).__name__}: {exc}")
+
+    def _filter(self, t: float) -> None:
+        human = self.human
+        if human is None:  # no perception yet: the filter brakes on it
+            human = HumanState.invalid(t, 1, "no perception yet")
+        try:
+            js = self.robot.state()
+        except Exception:
+            self._robot_failed(t, "state")
+            return
+        scale = 1.0
+        if self.speed_scaling is not None:
+            try:
+                scale = float(self.speed_scaling.scale(t, js.q, human))
+            except Exception:
+                self._errors["speed_scaling"] += 1
+                log.error("t=%.3f s: exception in the speed scaling: scale 0", t, exc_info=True)
+                scale = 0.0
+        cmd = self.safety_filter.step(t, js.q, js.qd, human, self.nominal, speed_scale=scale)
+        self.command = cmd
+        self._counts["filter"] += 1
+        self._modes[cmd.mode] += 1
+        if self._deadline_missed(t, cmd):
+            self._pending = None
+        elif cmd.mode == "stop":
+            self._pending = None
+            self._stop(t, cmd.reason)
+        else:
+            self._pending = cmd.qdd
+            self._stopped = False
+        if self.on_cycle is not None:
+            self.on_cycle(t, cmd, human)
+
+    def _deadline_missed(self, t: float, cmd: Command) -> bool:
+        """Count an overrun (compute time or start lateness over the period); ``True`` while
+        ``max_overruns`` consecutive ones hold the robot stopped."""
+        period_us = self.safety_filter.settings.period * 1e6
+        if cmd.cycle_us > period_us or self._late_s * 1e6 > period_us:
+            self._overruns += 1
+            self._overrun_streak += 1
+        else:
+            self._overrun_streak = 0
+        if self._overrun_streak < self.schedule.max_overruns:
+            return False
+        if self._overrun_streak == self.schedule.max_overruns:
+            self._overrun_stops += 1
+            self._stop(t, f"{self._overrun_streak} consecutive safety cycles over their deadline")
+        return True
+
+    def _stop(self, t: float, reason: str) -> None:
+        if self._stopped:
+            return
+        log.warning("t=%.3f s: stopping the robot: %s", t, reason)
+        self._robot_stops += 1
+        self._stopped = True
+        try:
+            self.robot.stop()
+        except Exception:  # nothing more the runtime can do: the robot's watchdog stops it
+            self._errors["robot"] += 1
+            log.critical("t=%.3f s: the robot's stop() failed", t, exc_info=True)
+
+    def _robot_failed(self, t: float, call: str) -> None:
+        self._errors["robot"] += 1
+        log.error("t=%.3f s: exception in the robot's %s()", t, call, exc_info=True)
+        self._pending = None
+        self._stopped = False  # stop again: the robot may have resumed
+        self._stop(t, f"the robot's {call}() failed")
 
     def run(self, clock: Clock, duration_s: float) -> RuntimeStats:
         """Run the schedule from step 0 for ``duration_s`` [s] on ``clock``."""
@@ -191,7 +296,8 @@ class SafetyRuntime:
         late = skipped = 0
         k = 0
         while k < n:
-            if clock.now() - k * sch.step_s > sch.step_s:
+            self._late_s = clock.now() - k * sch.step_s
+            if self._late_s > sch.step_s:
                 late += 1
             self.tick(k)
             nxt = min(n, sch.next_step(k))
@@ -203,5 +309,15 @@ class SafetyRuntime:
             k = nxt
         c = self._counts
         return RuntimeStats(
-            n, c["perception"], c["filter"], c["bridge"], dict(self._modes), late, skipped
+            n,
+            c["perception"],
+            c["filter"],
+            c["bridge"],
+            dict(self._modes),
+            late,
+            skipped,
+            self._overruns,
+            self._overrun_stops,
+            self._robot_stops,
+            dict(self._errors),
         )

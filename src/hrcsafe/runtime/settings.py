@@ -18,9 +18,9 @@ class EstimatorSettings(Settings):
     ----------
     bones_epsilon_m : float
         Skeleton Bones threshold :math:`\\epsilon` [m].
-    stop_margin_m : float
-        Extra distance [m] beyond the controller's ``ds`` within which a hidden body part's
-        bound stops the robot (the hidden-body-part rule).
+    hidden_part_margin_m : float
+        Added [m] to the bound of every hidden body part (the hidden-body-part rule:
+        uncertainty of the reference bone lengths and of the tracked joint it is bounded from).
     fusion : FusionSettings
         Timeout (no frame for this long: the human state is invalid and the robot brakes),
         re-ordering bounds (``[tracking.fusion]``).
@@ -33,7 +33,7 @@ class EstimatorSettings(Settings):
     section = "tracking"
 
     bones_epsilon_m: float = number(0.03, lo=0.0, hi=0.5, unit="m")
-    stop_margin_m: float = number(0.1, lo=0.0, hi=2.0, unit="m")
+    hidden_part_margin_m: float = number(0.05, lo=0.0, hi=1.0, unit="m")
     fusion: FusionSettings = instance(FusionSettings, factory=FusionSettings)
     gates: GateSettings = instance(GateSettings, factory=GateSettings)
     process: ProcessSettings = instance(ProcessSettings, factory=ProcessSettings)

@@ -155,16 +155,19 @@ class _Recorder:
         self.ref[k] = self._tracker.reference.position
         self.mode[k] = cmd.mode
         self.us[k] = cmd.cycle_us
-        self.ee[k] = kin.ee_position
-        self.cap_a[k] = kin.capsule_a
-        self.cap_b[k] = kin.capsule_b
+        if kin is None:  # a cycle that could not compute the kinematics (mode "stop")
+            self.ee[k] = self.cap_a[k] = self.cap_b[k] = np.nan
+        else:
+            self.ee[k] = kin.ee_position
+            self.cap_a[k] = kin.capsule_a
+            self.cap_b[k] = kin.capsule_b
         if cmd.rows and cmd.rows[0].n:
             rows = cmd.rows[0]
             self.dist[k, : rows.n] = rows.distance
             self.pts[k, : rows.n] = rows.control_point
         if human.valid:
             self.human[k] = human.positions
-        if np.isnan(self.task_time) and self._tracker.done:
+        if np.isnan(self.task_time) and self._tracker.done and kin is not None:
             if np.linalg.norm(kin.ee_position - self._goal) < GOAL_TOLERANCE:
                 self.task_time = t
         self.n += 1
@@ -215,7 +218,9 @@ def simulate(
     percept: Perception = build_perception(
         perception or scenario.tracking.mode, motion, skeleton, robot, scenario, cset.ds
     )
-    arm = SimulatedRobot(q0, robot.q_lower, robot.q_upper, robot.qd_limit)
+    arm = SimulatedRobot(
+        q0, robot.q_lower, robot.q_upper, robot.qd_limit, watchdog_s=lset.watchdog_s
+    )
     dt = lset.sim_dt
     n_steps = round(scenario.duration_s / dt)
     log_t = np.arange(n_steps, dtype=np.float64) * dt

@@ -228,9 +228,17 @@ def simulate_setup(
         rng.normal(0.0, spec.marker_noise_m, 3),
     )
     marker_in_cam = main.calibration_error @ noise @ true_marker_in_cam
+    # the joints this person has (an upper-body recording has no legs): the model of the body
+    _, known = joint_positions_many(motion, np.linspace(0.0, min(motion.duration, 600.0), 101))
     try:
         return calibrate_cell(
-            frames, main.camera_id, marker_in_cam, marker_in_robot, skeleton, setup.variances()
+            frames,
+            main.camera_id,
+            marker_in_cam,
+            marker_in_robot,
+            skeleton,
+            setup.variances(),
+            body=np.asarray(known.any(axis=0), dtype=bool),
         )
     except CalibrationError as exc:
         raise ConfigError(
@@ -307,7 +315,8 @@ class CameraPerception:
             # scored against the ground truth after the run (summary), all ticks at once
             self._est_t.append(t)
             self._est_p.append(est.positions)
-            self._est_v.append(est.joint_valid)
+            measured = est.joint_valid if est.inflation is None else est.inflation == 0.0
+            self._est_v.append(est.joint_valid & measured)
         return est
 
     def truth_many(self, times: FloatArray) -> tuple[FloatArray, BoolArray] | None:
@@ -339,7 +348,7 @@ class CameraPerception:
             },
             "calibration_rms_residual_m": {k: v.rms_residual_m for k, v in self.secondary.items()},
             "bones_corrections": c.bones_corrections,
-            "hidden_part_brake_ticks": c.hidden_part_brake_ticks,
+            "hidden_part_estimates": c.hidden_part_estimates,
             "stuck_frames_dropped": dict(c.stuck_frames_dropped),
         }
 

@@ -8,6 +8,8 @@ the runtime's events (:meth:`SimulatedRobot.advance`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -23,7 +25,9 @@ class SimulatedRobot:
 
     Integration is semi-implicit Euler; velocities are clamped to ``qd_limit`` and positions to
     ``[q_lower, q_upper]`` (a joint at its limit stops).  :meth:`stop` brakes every joint at
-    ``stop_deceleration`` until the next command.
+    ``stop_deceleration`` until the next command.  A watchdog does the same by itself when no
+    command has arrived for ``watchdog_s`` (as a UR arm under ur_rtde's ``setWatchdog``): kill
+    the safety loop and the arm stops.
 
     Parameters
     ----------
@@ -35,6 +39,8 @@ class SimulatedRobot:
         Joint speed limits [rad/s].
     stop_deceleration : float
         Braking deceleration [rad/s^2] of :meth:`stop`.
+    watchdog_s : float
+        Longest time [s] without a command before the arm stops by itself (``inf``: none).
     """
 
     def __init__(
@@ -44,6 +50,7 @@ class SimulatedRobot:
         q_upper: ArrayLike,
         qd_limit: ArrayLike,
         stop_deceleration: float = 10.0,
+        watchdog_s: float = float("inf"),
     ) -> None:
         self.q = np.asarray(q0, dtype=float).copy()
         self.qd = np.zeros_like(self.q)
@@ -53,8 +60,13 @@ class SimulatedRobot:
         if not (np.isfinite(stop_deceleration) and stop_deceleration > 0):
             raise HrcsafeError(f"stop_deceleration must be > 0 rad/s^2, got {stop_deceleration}")
         self.stop_deceleration = float(stop_deceleration)
+        if not watchdog_s > 0:  # nan refused too
+            raise HrcsafeError(f"watchdog_s must be > 0 s (or inf), got {watchdog_s}")
+        self.watchdog_s = float(watchdog_s)
         self._active = np.zeros_like(self.q)
         self._braking = False
+        self._since_command = 0.0
+        self.watchdog_stops = 0
 
     def state(self) -> JointState:
         return JointState(self.q.copy(), self.qd.copy())
@@ -68,6 +80,7 @@ class SimulatedRobot:
             )
         self._active = qdd.copy()
         self._braking = False
+        self._since_command = 0.0
 
     def stop(self) -> None:
         """Brake every joint to rest at ``stop_deceleration`` (until the next command)."""
@@ -93,18 +106,29 @@ class SimulatedRobot:
         if n < 0 or q_out.shape[0] < n or qd_out.shape[0] < n:
             raise HrcsafeError(f"advance: {n} steps do not fit output rows {q_out.shape[0]}")
         q, qd = self.q.copy(), self.qd.copy()
-        integrate_steps(
-            q,
-            qd,
-            self._active,
-            n,
-            dt,
-            self.q_lower,
-            self.q_upper,
-            self.qd_limit,
-            self._braking,
-            self.stop_deceleration,
-            q_out,
-            qd_out,
-        )
+        held = n
+        if not self._braking and math.isfinite(self.watchdog_s):
+            # the watchdog fires after the step at which watchdog_s without a command is reached
+            left = self.watchdog_s - self._since_command
+            held = min(n, max(0, math.ceil(left / dt - 1e-9)))
+        for m, braking, k0 in ((held, self._braking, 0), (n - held, True, held)):
+            if m:
+                integrate_steps(
+                    q,
+                    qd,
+                    self._active,
+                    m,
+                    dt,
+                    self.q_lower,
+                    self.q_upper,
+                    self.qd_limit,
+                    braking,
+                    self.stop_deceleration,
+                    q_out[k0:],
+                    qd_out[k0:],
+                )
+        if held < n:
+            self._braking = True
+            self.watchdog_stops += 1
+        self._since_command += n * dt
         self.q, self.qd = q, qd

@@ -99,15 +99,16 @@ _GATE = types.NamedUniTuple(float64, len(GateParams._fields), GateParams)
 _PROCESS = types.NamedUniTuple(float64, len(ProcessParams._fields), ProcessParams)
 
 
-@kernel(boolean(_R2, _R2, _RB1, float64))
-def frame_values_ok(positions, quaternions, valid, tolerance):
+@kernel(boolean(_R2, _R2, _RB1, float64, float64))
+def frame_values_ok(positions, quaternions, valid, tolerance, max_range):
     """The value checks of :func:`hrcsafe.tracking.frames.validate_frame`: valid joints have
-    finite positions and quaternions of norm ``1 +- tolerance``."""
+    finite positions within ``max_range`` of the camera (per coordinate) and quaternions of
+    norm ``1 +- tolerance``."""
     for i in range(valid.shape[0]):
         if not valid[i]:
             continue
         for k in range(3):
-            if not math.isfinite(positions[i, k]):
+            if not abs(positions[i, k]) <= max_range:
                 return False
         s = 0.0
         for k in range(4):

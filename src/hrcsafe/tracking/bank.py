@@ -55,7 +55,13 @@ from hrcsafe.geometry.transforms import matrix_to_quat
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.tracking import _kernels, lkf, qekf
-from hrcsafe.tracking.frames import QUATERNION_NORM_TOLERANCE, SkeletonFrame, validate_frame
+from hrcsafe.tracking.frames import (
+    MAX_CAMERA_RANGE_M,
+    QUATERNION_NORM_TOLERANCE,
+    SkeletonFrame,
+    as_float64,
+    validate_frame,
+)
 from hrcsafe.tracking.results import (
     DROP_REASONS,
     FrameResult,
@@ -256,42 +262,60 @@ class TrackerBank:
         self._base_stamp = -np.inf
         self._reset_counters()
 
-    def process(self, frame: SkeletonFrame) -> FrameResult:
+    def process(self, frame: SkeletonFrame, now: float | None = None) -> FrameResult:
         """Fuse one camera frame (predict its valid joints to its stamp, gate, update).
+
+        Parameters
+        ----------
+        frame : SkeletonFrame
+            The frame (positions and quaternions of any real dtype: converted to float64).
+        now : float, optional
+            The time [s] on the sensors' clock at which the frame is processed: a frame stamped
+            more than ``future_tolerance_s`` after it is refused (a camera clock running fast
+            must not move the bank's clock ahead).
 
         Raises
         ------
         TrackingError
             When the frame comes from a camera that is not configured.
         SensorFrameError
-            When the frame is malformed (shapes, non-finite stamp or positions of valid joints,
-            non-unit or zero quaternions) or its stamp is not after the previous frame of the
-            same camera.
+            When the frame is malformed (shapes, dtypes, non-finite stamp, non-finite or
+            out-of-range positions of valid joints, non-unit or zero quaternions), stamped in
+            the future, or its stamp is not after the previous frame of the same camera.
         """
         self._c["received"] += 1
-        cam = self._check(frame)
+        frame = as_float64(frame)
+        cam = self._check(frame, now)
         return self._ingest(frame, cam)
 
-    def process_or_drop(self, frame: SkeletonFrame) -> FrameResult:
-        """Like :meth:`process`, but malformed frames and unknown cameras are dropped and counted.
+    def process_or_drop(self, frame: SkeletonFrame, now: float | None = None) -> FrameResult:
+        """Like :meth:`process`, but malformed, future-stamped and out-of-order frames and
+        unknown cameras are dropped and counted (nothing raises).
 
         The returned result has status :attr:`FrameStatus.DROPPED_INVALID` and the reason in
         ``drop_reason`` (one of :data:`DROP_REASONS`); :attr:`counters` tallies them.
         """
         self._c["received"] += 1
+        if not isinstance(frame, SkeletonFrame):
+            self._drops["shape"] += 1
+            return FrameResult(FrameStatus.DROPPED_INVALID, "", math.nan, drop_reason="shape")
         try:
-            cam = self._check(frame)
+            frame = as_float64(frame)
+            cam = self._check(frame, now)
         except TrackingError:
             reason = "unknown_camera"
         except SensorFrameError:
-            reason = self._classify(frame)
+            reason = self._classify(frame, now)
         else:
             return self._ingest(frame, cam)
         self._drops[reason] += 1
+        try:
+            stamp = float(frame.stamp)
+        except (TypeError, ValueError):
+            stamp = math.nan
         return FrameResult(
-            FrameStatus.DROPPED_INVALID, str(frame.camera_id), float(frame.stamp),
-            drop_reason=reason,
-        )  # fmt: skip
+            FrameStatus.DROPPED_INVALID, str(frame.camera_id), stamp, drop_reason=reason
+        )
 
     def estimate(self, t: float) -> HumanState:
         """Extrapolate the current estimate to time ``t`` [s] without changing the filters.
@@ -305,7 +329,7 @@ class TrackerBank:
         s = self._state
         n = self._n
         if s.scalars[0] == -np.inf:
-            return HumanState.invalid(float(t), n)
+            return HumanState.invalid(float(t), n, "tracker: no frame yet")
         t = float(t)
         timeout = self.fusion_settings.timeout_s
         xl = np.empty((n, lkf.STATE_DIM))
@@ -328,6 +352,7 @@ class TrackerBank:
             omega=xe[:, 4:7],
             alpha=xe[:, 7:10],
             joint_valid=jv,
+            reason="" if valid else f"tracker timeout: no valid joint for {timeout} s",
         )
 
     # ------------------------------------------------------------------ checks
@@ -341,9 +366,9 @@ class TrackerBank:
         self._drops = dict.fromkeys(DROP_REASONS, 0)
         self._gate_tot = [0] * 6
 
-    def _check(self, frame: SkeletonFrame) -> int:
+    def _check(self, frame: SkeletonFrame, now: float | None) -> int:
         cid = frame.camera_id
-        cam = self._cam_index.get(cid)
+        cam = self._cam_index.get(cid) if isinstance(cid, str) else None
         if cam is None:
             raise TrackingError(
                 f"frame from unknown camera {cid!r}; configured cameras are "
@@ -359,6 +384,14 @@ class TrackerBank:
             )
         self._validate(frame)
         t = float(frame.stamp)
+        if now is not None and not t <= now + self.fusion_settings.future_tolerance_s:
+            raise SensorFrameError(
+                f"frame from {cid!r} is stamped {t:.6f}s, {t - now:.3f} s after the time it is "
+                f"processed at ({now:.6f}s); the clock tolerance is "
+                f"tracking.fusion.future_tolerance_s = {self.fusion_settings.future_tolerance_s} s",
+                cid,
+                t,
+            )
         last = self._last_stamp[cid]
         if not t > last:
             raise SensorFrameError(
@@ -383,14 +416,17 @@ class TrackerBank:
             and q.shape == (n, 4)
             and v.shape == (n,)
             and math.isfinite(frame.stamp)
-            and _kernels.frame_values_ok(p, q, v, QUATERNION_NORM_TOLERANCE)
+            and _kernels.frame_values_ok(p, q, v, QUATERNION_NORM_TOLERANCE, MAX_CAMERA_RANGE_M)
         ):
             return
         validate_frame(frame, n)
 
-    def _classify(self, frame: SkeletonFrame) -> str:
+    def _classify(self, frame: SkeletonFrame, now: float | None) -> str:
         """Reason of a :class:`SensorFrameError` from :meth:`_check` (failure path only)."""
-        t = frame.stamp
+        try:
+            t = float(frame.stamp)
+        except (TypeError, ValueError):
+            return "stamp"
         if not np.isfinite(t):
             return "stamp"
         p, q, v = frame.positions, frame.quaternions, frame.valid
@@ -398,19 +434,27 @@ class TrackerBank:
         if (
             not isinstance(v, np.ndarray)
             or v.dtype != np.bool_
-            or getattr(p, "shape", None) != (n, 3)
-            or getattr(q, "shape", None) != (n, 4)
+            or not isinstance(p, np.ndarray)
+            or not isinstance(q, np.ndarray)
+            or p.dtype.kind not in "fiu"
+            or q.dtype.kind not in "fiu"
+            or p.shape != (n, 3)
+            or q.shape != (n, 4)
             or v.shape != (n,)
         ):
             return "shape"
         if not np.isfinite(p[v]).all():
             return "non_finite"
+        if not (np.abs(p[v]) <= MAX_CAMERA_RANGE_M).all():
+            return "range"
         norms = np.linalg.norm(q[v], axis=1)
         if not (
             np.isfinite(norms).all() and (np.abs(norms - 1.0) <= QUATERNION_NORM_TOLERANCE).all()
         ):
             return "quaternion"
-        # the per-camera stamp order is checked last: a frame with bad values counts as such
+        # the clock checks come last: a frame with bad values counts as such
+        if now is not None and not t <= now + self.fusion_settings.future_tolerance_s:
+            return "future"
         return "backwards"
 
     # ------------------------------------------------------------------ fusion

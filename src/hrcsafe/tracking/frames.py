@@ -1,12 +1,15 @@
 """Skeleton frames: what one RGB-D skeleton camera delivers (paper Section 6.1).
 
-A frame is validated where it enters the package (:func:`validate_frame`): shapes, finite
-values of the valid joints, unit quaternions, known camera.  Invalid joints may hold anything.
+A frame is validated where it enters the package (:func:`validate_frame`): shapes, real
+dtypes (converted to contiguous float64 by :func:`as_float64`), finite values of the valid
+joints within :data:`MAX_CAMERA_RANGE_M` of the camera, unit quaternions, known camera.
+Invalid joints may hold anything.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,6 +21,9 @@ BoolArray = NDArray[np.bool_]
 
 #: Largest accepted deviation of a valid joint's quaternion norm from 1.
 QUATERNION_NORM_TOLERANCE = 1e-3
+#: Largest coordinate [m] of a valid joint in its camera's frame (body-tracking RGB-D cameras
+#: see people up to about 10 m away; anything beyond 20 m is a sensor or unit error).
+MAX_CAMERA_RANGE_M = 20.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +55,41 @@ class SkeletonFrame:
     arrival: float = float("nan")
 
 
+def as_float64(frame: SkeletonFrame) -> SkeletonFrame:
+    """``frame`` with C-contiguous float64 positions and quaternions and a float stamp (itself
+    when they already are); arrays of other real dtypes are converted, anything else raises
+    :class:`SensorFrameError`."""
+    p, q = frame.positions, frame.quaternions
+    if (
+        type(p) is np.ndarray
+        and type(q) is np.ndarray
+        and p.dtype == np.float64
+        and q.dtype == np.float64
+        and p.flags.c_contiguous
+        and q.flags.c_contiguous
+        and type(frame.stamp) is float
+    ):
+        return frame
+    cid = frame.camera_id
+    try:
+        t = float(frame.stamp)
+    except (TypeError, ValueError):
+        raise SensorFrameError(
+            f"frame from {cid!r} has a stamp that is not a number: {frame.stamp!r}", cid, math.nan
+        ) from None
+    arrays = []
+    for name, a in (("positions", p), ("quaternions", q)):
+        if not isinstance(a, np.ndarray) or a.dtype.kind not in "fiu":
+            raise SensorFrameError(
+                f"frame from {cid!r} at t={t:.3f}s: {name} must be a numpy array of real "
+                f"numbers, got {getattr(a, 'dtype', type(a).__name__)}",
+                cid,
+                t,
+            )
+        arrays.append(np.ascontiguousarray(a, dtype=np.float64))
+    return replace(frame, stamp=t, positions=arrays[0], quaternions=arrays[1])
+
+
 def validate_frame(frame: SkeletonFrame, n_joints: int) -> SkeletonFrame:
     """Check a frame's shapes and values; raise :class:`SensorFrameError` naming the problem.
 
@@ -70,6 +111,14 @@ def validate_frame(frame: SkeletonFrame, n_joints: int) -> SkeletonFrame:
         raise SensorFrameError(
             f"frame from {cid!r} at t={t:.3f}s has non-finite positions for valid joints "
             f"{bad.tolist()}; mark them invalid instead",
+            cid,
+            t,
+        )
+    if not (np.abs(p[v]) <= MAX_CAMERA_RANGE_M).all():
+        bad = np.flatnonzero(v & ~(np.abs(p) <= MAX_CAMERA_RANGE_M).all(axis=1))
+        raise SensorFrameError(
+            f"frame from {cid!r} at t={t:.3f}s has valid joints {bad.tolist()} beyond "
+            f"{MAX_CAMERA_RANGE_M} m of the camera (positions are in metres)",
             cid,
             t,
         )

@@ -11,7 +11,16 @@ from typing import NamedTuple
 
 #: Reasons for which :meth:`~hrcsafe.tracking.bank.TrackerBank.process_or_drop` drops a frame
 #: (keys of the counters).
-DROP_REASONS = ("stamp", "shape", "non_finite", "quaternion", "backwards", "unknown_camera")
+DROP_REASONS = (
+    "stamp",
+    "shape",
+    "non_finite",
+    "range",
+    "quaternion",
+    "backwards",
+    "future",
+    "unknown_camera",
+)
 
 
 class FrameStatus(enum.Enum):

@@ -147,6 +147,10 @@ class FusionSettings(Settings):
         Frames whose stamp is more than this [s] older than the newest applied stamp are dropped.
     history_len : int
         Number of applied frames kept for re-ordering late frames (bounds the replay cost).
+    future_tolerance_s : float
+        Clock tolerance [s]: a frame stamped later than the time it is processed at (on the
+        sensors' clock) by more than this is dropped (reason ``future``) and never moves the
+        bank's clock (a camera clock running fast cannot blind the tracker).
     """
 
     section = "tracking.fusion"
@@ -154,3 +158,4 @@ class FusionSettings(Settings):
     timeout_s: float = number(0.2, lo=0.0, hi=1.0, lo_open=True, unit="s")
     max_delay_s: float = number(0.25, lo=0.0, hi=1.0, lo_open=True, unit="s")
     history_len: int = integer(32, lo=1, hi=1000)
+    future_tolerance_s: float = number(0.05, lo=0.0, hi=1.0, unit="s")

@@ -29,14 +29,17 @@ class FrozenFrameFilter:
 
     def is_frozen(self, frame: SkeletonFrame) -> bool:
         """True when ``frame`` repeats its camera's previous frame (which it then replaces)."""
-        prev = self._last.get(frame.camera_id)
-        self._last[frame.camera_id] = frame
-        if prev is None or not np.array_equal(prev.valid, frame.valid):
-            return False
-        v = frame.valid
-        same = np.array_equal(prev.positions[v], frame.positions[v]) and np.array_equal(
-            prev.quaternions[v], frame.quaternions[v]
-        )
+        try:
+            prev = self._last.get(frame.camera_id)
+            self._last[frame.camera_id] = frame
+            if prev is None or not np.array_equal(prev.valid, frame.valid):
+                return False
+            v = frame.valid
+            same = np.array_equal(prev.positions[v], frame.positions[v]) and np.array_equal(
+                prev.quaternions[v], frame.quaternions[v]
+            )
+        except (TypeError, ValueError, IndexError, AttributeError):
+            return False  # a malformed frame: the bank refuses and counts it
         if same:
             self.dropped[frame.camera_id] = self.dropped.get(frame.camera_id, 0) + 1
         return same
