@@ -10,6 +10,7 @@ import pytest
 from hrcsafe.control.baselines import SsmSettings, ZoneSettings
 from hrcsafe.runtime.settings import EstimatorSettings
 from hrcsafe.settings import ControllerSettings, LoopSettings
+from hrcsafe.sim.faults import FaultSpec
 from hrcsafe.sim.scenario import (
     CameraSpec,
     PathSpec,
@@ -42,6 +43,7 @@ TABLES = [
     (LoopSettings, "loop"),
     (SsmSettings, "ssm"),
     (ZoneSettings, "zones"),
+    (FaultSpec, "faults"),
 ]
 #: fields that are tables of their own (documented by their own rows) or not file keys
 NOT_KEYS = {"estimator", "fusion", "gates", "process", "source", "raw"}
@@ -60,7 +62,7 @@ def test_every_scenario_key_is_documented(cls: type, prefix: str) -> None:
 
 def test_every_top_level_key_is_documented() -> None:
     text = (DOCS / "scenarios.md").read_text(encoding="utf-8")
-    tables = {"robot", "path", "human", "controller", "loop", "tracking", "ssm", "zones"}
+    tables = {"robot", "path", "human", "controller", "loop", "tracking", "ssm", "zones", "faults"}
     for f in fields(Scenario):
         if f.name in NOT_KEYS:
             continue

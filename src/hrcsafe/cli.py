@@ -321,6 +321,7 @@ def _write_report(
 def _campaign(args: argparse.Namespace) -> int:
     from hrcsafe.sim.campaign import run_campaign
     from hrcsafe.sim.compare import parse_controllers
+    from hrcsafe.sim.faults import FAULTS
     from hrcsafe.sim.scenario import load_scenario
 
     _check_backend(args.backend, args.address)
@@ -350,7 +351,8 @@ def _campaign(args: argparse.Namespace) -> int:
             TimeRemainingColumn(),
             console=Console(stderr=True),
         )
-        task = prog.add_task("runs", total=args.runs)
+        total = args.runs * (len(FAULTS) if args.faults else 1)
+        task = prog.add_task("runs", total=total)
         prog.start()
 
         def progress(done: int, total: int) -> None:
@@ -369,6 +371,7 @@ def _campaign(args: argparse.Namespace) -> int:
             address=args.address,
             out_dir=out,
             progress=progress,
+            faults=args.faults,
         )
     finally:
         if prog is not None:
@@ -377,10 +380,17 @@ def _campaign(args: argparse.Namespace) -> int:
     def write(out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "campaign.json").write_text(json.dumps(result, indent=2))
+        if args.faults:
+            from hrcsafe.report.figures import plot_fault_matrix
+
+            plot_fault_matrix(result["faults"], out / "fault_matrix.png")
 
     def show() -> None:
         if args.json:
             print(json.dumps(result))
+            return
+        if args.faults:
+            _print_fault_table(result, names, args)
             return
         keys = (
             "runs",
@@ -402,6 +412,26 @@ def _campaign(args: argparse.Namespace) -> int:
         )
 
     return _finish(args.out, write, show)
+
+
+def _print_fault_table(result: dict[str, Any], names: list[str], args: argparse.Namespace) -> None:
+    """The fault matrix as a table: per fault and controller, contact runs (robot-caused) and
+    the time to standstill."""
+    rows = []
+    for kind, per in result["faults"].items():
+        cells = []
+        for n in names:
+            e = per[n]
+            tts = e["time_to_stop_s"]
+            stop = "-" if tts["max"] is None else f"{tts['median']:.2f}/{tts['max']:.2f}"
+            cells.append(f"{e['contact_runs']} ({e['robot_caused_contact_runs']}) stop {stop}")
+        rows.append((kind, cells))
+    _print_controller_table(
+        f"hrcsafe campaign --faults: {result['scenario']}, {args.runs} runs per fault, seed "
+        f"{args.seed}; contact runs (robot-caused), time to standstill median/max [s]",
+        names,
+        rows,
+    )
 
 
 def _check_backend(backend: str, address: str | None) -> None:
@@ -604,6 +634,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--out", default=None, type=_out_dir, help="directory for campaign.json and failing runs"
+    )
+    p.add_argument(
+        "--faults",
+        action="store_true",
+        help="run every variant under each fault of the fault matrix (docs/safety.md)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

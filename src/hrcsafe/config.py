@@ -15,10 +15,13 @@ settings are validated; nothing downstream checks a setting again.
 
 from __future__ import annotations
 
+import errno
 import math
 import numbers as _numbers
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields, replace
+from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -585,3 +588,25 @@ def split_table(
             if k in n:
                 part[k] = v
     return parts
+
+
+#: Largest settings file (scenario, capsule, skeleton TOML) read [bytes]: the shipped ones are
+#: a few kB; a larger file is refused before it is read into memory.
+MAX_SETTINGS_FILE_BYTES = 1_000_000
+
+
+def read_limited(path: str | Path, max_bytes: int) -> bytes:
+    """The bytes of ``path``, refused (``OSError`` ``EFBIG``, before reading) when the file is
+    larger than ``max_bytes``: every file the package reads has a size limit, so that a wrong
+    path (a disk image, a video) fails at once instead of exhausting the memory."""
+    p = Path(path)
+    with p.open("rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size > max_bytes:
+            raise OSError(
+                errno.EFBIG, f"{size} bytes, larger than the {max_bytes} bytes allowed", str(p)
+            )
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:  # a file that grew, or a device without a size
+        raise OSError(errno.EFBIG, f"larger than the {max_bytes} bytes allowed", str(p))
+    return data

@@ -365,20 +365,22 @@ def joint_bounds_kernel(q, qd, alpha, beta, q_lower, q_upper, a_stop, dt, lb, ub
 
     Per joint: :math:`\\max(-\\alpha, (-\\beta - \\dot q)/\\Delta t, p_{lo}) \\le \\ddot q \\le
     \\min(\\alpha, (\\beta - \\dot q)/\\Delta t, p_{hi})` with the position bounds
-    :math:`p_{hi} = \\max((v_{hi} - \\dot q)/\\Delta t, -a)`,
-    :math:`p_{lo} = \\min((-v_{lo} - \\dot q)/\\Delta t, a)`, :math:`v` the
-    :func:`stop_speed` at the distance to each limit and :math:`a` = ``a_stop`` (a joint too
-    fast for its limit brakes at ``a_stop``: the position bounds alone are never empty).
+    :math:`p_{hi} = \\max((v_{hi} - \\dot q)/\\Delta t, -b)`,
+    :math:`p_{lo} = \\min((-v_{lo} - \\dot q)/\\Delta t, b)`, :math:`v` the
+    :func:`stop_speed` at the distance to each limit braking at :math:`a` = ``a_stop``, and
+    :math:`b = \\min(a, \\alpha)` (a joint too fast for its limit brakes at :math:`b`: the
+    position bounds alone never empty the box).
     ``nan`` propagates (a non-finite joint state gives non-finite bounds).
     """
+    brake = a_stop if a_stop < alpha else alpha
     for j in range(qd.shape[0]):
         v = qd[j]
         lo = (-beta[j] - v) / dt
         hi = (beta[j] - v) / dt
         p_hi = (stop_speed(q_upper[j] - q[j], a_stop, dt) - v) / dt
         p_lo = (-stop_speed(q[j] - q_lower[j], a_stop, dt) - v) / dt
-        p_hi = p_hi if (p_hi > -a_stop or math.isnan(p_hi)) else -a_stop
-        p_lo = p_lo if (p_lo < a_stop or math.isnan(p_lo)) else a_stop
+        p_hi = p_hi if (p_hi > -brake or math.isnan(p_hi)) else -brake
+        p_lo = p_lo if (p_lo < brake or math.isnan(p_lo)) else brake
         if p_hi < hi or math.isnan(p_hi):
             hi = p_hi
         if p_lo > lo or math.isnan(p_lo):

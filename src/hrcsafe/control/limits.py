@@ -98,7 +98,12 @@ class JointLimits:
         n = None if self.beta.shape[0] == 1 else self.beta.shape[0]
         lo = _per_joint("q_lower", -math.inf if q_lower is None else q_lower, n, inf_ok=True)
         hi = _per_joint("q_upper", math.inf if q_upper is None else q_upper, n, inf_ok=True)
-        if lo.shape != hi.shape or (lo > hi).any():
+        if lo.shape != hi.shape and min(lo.shape[0], hi.shape[0]) > 1:
+            raise ConfigError(
+                "q_lower, q_upper", (q_lower, q_upper), "as many lower as upper limits"
+            )
+        lo, hi = np.broadcast_arrays(lo, hi)
+        if (lo > hi).any():
             raise ConfigError("q_lower, q_upper", (q_lower, q_upper), "q_lower <= q_upper")
         self.q_lower, self.q_upper = lo, hi
         a = self.alpha if stop_deceleration is None else float(stop_deceleration)

@@ -14,7 +14,7 @@ microsecond).
 from __future__ import annotations
 
 import time
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, Protocol
 
 import daqp
 import numpy as np
@@ -121,6 +121,16 @@ def _finish(
     return QPSolution(
         "optimal", x, lam, active_bounds, active_rows, viol, kkt, solve_us, iterations, solver
     )
+
+
+class QPSolver(Protocol):
+    """What the safety filter needs of a QP solver."""
+
+    name: str
+
+    def solve(self, problem: QPProblem) -> QPSolution:
+        """The solution of ``problem`` (``status`` says whether there is one)."""
+        ...
 
 
 class DaqpSolver:
@@ -234,7 +244,7 @@ class QpsolversSolver:
         return _finish(problem, "optimal", np.asarray(sol.x, dtype=float), lam, us, -1, self.name)
 
 
-def make_solver(name: str = "daqp") -> DaqpSolver | QpsolversSolver:
+def make_solver(name: str = "daqp") -> QPSolver:
     """``"daqp"`` (native) or ``"qpsolvers:<backend>"``."""
     if name == "daqp":
         return DaqpSolver()

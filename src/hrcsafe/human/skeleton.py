@@ -17,11 +17,16 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.errors import ConfigError, TrackingError
+from hrcsafe.config import MAX_SETTINGS_FILE_BYTES, read_limited
+from hrcsafe.errors import ConfigError, GeometryError, TrackingError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
+
+
+#: Longest bone [m] assumed when a skeleton gives no ``max_bone_m`` (a long adult thigh).
+DEFAULT_MAX_BONE_M = 0.6
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,6 +46,10 @@ class Skeleton:
         Joint indices of each capsule's end points (J_a and J_a+1).
     capsule_radius : FloatArray, shape (12,)
         Capsule radii [m].
+    max_bone_m : FloatArray, shape (J,), optional
+        Per joint, the longest the bone ending at it can be on an adult [m] (0 at the root): the
+        bound the hidden-body-part rule uses for a bone never measured at set-up.  ``None``:
+        :data:`DEFAULT_MAX_BONE_M` for every bone.
     """
 
     joint_names: tuple[str, ...]
@@ -49,6 +58,14 @@ class Skeleton:
     capsule_proximal: IntArray
     capsule_distal: IntArray
     capsule_radius: FloatArray
+    max_bone_m: FloatArray | None = None
+
+    def max_bone_lengths(self) -> FloatArray:
+        """:attr:`max_bone_m`, or :data:`DEFAULT_MAX_BONE_M` per bone when it is not given
+        (0 at the root)."""
+        if self.max_bone_m is not None:
+            return np.asarray(self.max_bone_m, dtype=float)
+        return np.where(self.parents >= 0, DEFAULT_MAX_BONE_M, 0.0)
 
     @property
     def n_joints(self) -> int:
@@ -98,7 +115,11 @@ def load_skeleton(path: str | Path | None = None) -> Skeleton:
     """Read a skeleton definition (TOML); the packaged default when ``path`` is ``None``."""
     if path is None:
         return default_skeleton()
-    return _parse_skeleton(Path(path).read_text(), str(path))
+    try:
+        text = read_limited(path, MAX_SETTINGS_FILE_BYTES).decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GeometryError(f"cannot read skeleton file {str(path)!r}: {exc}") from None
+    return _parse_skeleton(text, str(path))
 
 
 @lru_cache(maxsize=1)
@@ -118,8 +139,13 @@ def _parse_skeleton(text: str, source: str) -> Skeleton:
     if len(set(names)) != len(names):
         raise ConfigError(f"{source}:joints", names, "unique joint names")
     parents = []
+    max_bone = []
     for k, j in enumerate(joints):
         parent = str(j.get("parent", ""))
+        m = j.get("max_bone_m", 0.0 if parent == "" else DEFAULT_MAX_BONE_M)
+        if isinstance(m, bool) or not isinstance(m, int | float) or not 0.0 <= m <= 2.0:
+            raise ConfigError(f"{source}:joints.{names[k]}.max_bone_m", m, "a length in [0, 2] m")
+        max_bone.append(float(m))
         if parent == "":
             parents.append(-1)
             continue
@@ -149,4 +175,5 @@ def _parse_skeleton(text: str, source: str) -> Skeleton:
         capsule_proximal=np.asarray(prox, dtype=np.int64),
         capsule_distal=np.asarray(dist, dtype=np.int64),
         capsule_radius=np.asarray(rad, dtype=np.float64),
+        max_bone_m=np.asarray(max_bone, dtype=np.float64),
     )

@@ -159,6 +159,22 @@ def checked_state(state: object, joints_per_person: int) -> HumanState | str:
             a = np.ascontiguousarray(a, dtype=np.float64)
             converted = True
         arrays[name] = a
+    infl = state.inflation
+    if infl is not None:
+        if not isinstance(infl, np.ndarray) or infl.shape != (n,) or infl.dtype.kind not in "fiu":
+            return f"inflation must be {n} real numbers, got {getattr(infl, 'shape', infl)!r}"
+        if not ((infl >= 0) & (infl <= MAX_INFLATION_M)).all():
+            return f"inflation must be within [0, {MAX_INFLATION_M}] m (and finite)"
+        if infl.dtype != np.float64 or not infl.flags.c_contiguous:
+            infl = np.ascontiguousarray(infl, dtype=np.float64)
+            converted = True
     if not converted and isinstance(state.valid, bool):
         return state
-    return HumanState(stamp, bool(state.valid), joint_valid=jv, reason=str(state.reason), **arrays)
+    return HumanState(
+        stamp,
+        bool(state.valid),
+        joint_valid=jv,
+        reason=str(state.reason),
+        inflation=infl,
+        **arrays,
+    )

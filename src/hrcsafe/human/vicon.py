@@ -109,6 +109,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from hrcsafe.config import MAX_SETTINGS_FILE_BYTES, read_limited
 from hrcsafe.errors import ConfigError, RecordingFormatError
 from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.motion import SampledMotion
@@ -170,6 +171,8 @@ _DATA_SUBDIR = Path("shared") / "data" / "vicon-hrc"
 _COLUMNS = ("RX", "RY", "RZ", "TX", "TY", "TZ")
 _UNITS = ("rad", "rad", "rad", "mm", "mm", "mm")
 
+#: Largest recording file read [bytes] (the data set's files are about 1.2 MB).
+MAX_FILE_BYTES = 200_000_000
 #: Largest ``|TX|``, ``|TY|``, ``|TZ|`` [mm] accepted: 100 m from the recording origin.  A Vicon
 #: capture volume spans some tens of metres at most and the recordings stay within 2.2 m; a
 #: larger cell is corrupt, not a position (1e9 mm would move the person at 500 km/s).
@@ -348,7 +351,7 @@ def _strip_trailing(cells: list[str]) -> list[str]:
 def _read_text(p: Path) -> str:
     """The file as text: UTF-8, with or without the byte-order mark."""
     try:
-        raw = p.read_bytes()
+        raw = read_limited(p, MAX_FILE_BYTES)
     except FileNotFoundError:
         raise _fail(p, 0, "file not found") from None
     except OSError as exc:
@@ -747,7 +750,7 @@ def _read_meta(csv: Path) -> Mapping[str, Any]:
     if not info.is_file():
         return MappingProxyType({})
     try:
-        raw = info.read_bytes()
+        raw = read_limited(info, MAX_SETTINGS_FILE_BYTES)
     except OSError as exc:
         raise _fail(info, 0, f"cannot read the info file: {exc}") from None
     try:

@@ -9,7 +9,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -189,6 +191,42 @@ def plot_links_3d(
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title(title or "Link paths: nominal (dotted) vs executed (solid) (cf. paper Fig. 16)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_fault_matrix(faults: Mapping[str, Mapping[str, Mapping[str, Any]]], path: Path) -> Path:
+    """The fault campaign (``campaign --faults``): per fault and controller, the runs with a
+    contact (robot-caused hatched) and the time from the fault to standstill (median as a bar,
+    maximum as a tick; no bar where the arm rode every run of the fault through)."""
+    kinds = list(faults)
+    names = list(next(iter(faults.values())))
+    fig, (ax_c, ax_t) = plt.subplots(1, 2, figsize=(11, 0.38 * len(kinds) + 1.6), sharey=True)
+    y = np.arange(len(kinds))
+    h = 0.8 / max(1, len(names))
+    for k, name in enumerate(names):
+        off = y - 0.4 + (k + 0.5) * h
+        per = [faults[kind][name] for kind in kinds]
+        runs = np.array([float(e["runs"]) for e in per])
+        contact = np.array([float(e["contact_runs"]) for e in per])
+        robot = np.array([float(e["robot_caused_contact_runs"]) for e in per])
+        bars = ax_c.barh(off, contact / runs, h, label=name)
+        ax_c.barh(off, robot / runs, h, color="none", hatch="//", edgecolor="k", lw=0)
+        tts = [e["time_to_stop_s"] for e in per]
+        med = np.array([np.nan if t["median"] is None else t["median"] for t in tts])
+        mx = np.array([np.nan if t["max"] is None else t["max"] for t in tts])
+        ax_t.barh(off, med, h, color=bars.patches[0].get_facecolor(), label=name)
+        ax_t.plot(mx, off, "|", color="k", ms=8)
+    ax_c.set_yticks(y, kinds)
+    ax_c.invert_yaxis()
+    ax_c.set_xlim(0, 1)
+    ax_c.set_xlabel("runs with contact (hatched: robot-caused) [-]")
+    ax_t.set_xlabel("fault to standstill [s] (bar: median, tick: max)")
+    for ax in (ax_c, ax_t):
+        ax.grid(axis="x", alpha=0.3)
+    ax_t.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

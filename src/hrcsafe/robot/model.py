@@ -27,6 +27,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from hrcsafe.config import (
+    MAX_SETTINGS_FILE_BYTES,
     Instance,
     Settings,
     Text,
@@ -35,6 +36,7 @@ from hrcsafe.config import (
     number,
     numbers,
     optional,
+    read_limited,
     sequence,
     text,
 )
@@ -537,7 +539,7 @@ class CapsuleFile(Settings):
 
 def _read_text(path: Path) -> str:
     try:
-        return path.read_text(encoding="utf-8")
+        return read_limited(path, MAX_SETTINGS_FILE_BYTES).decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise RobotModelError(f"cannot read capsule file {str(path)!r}: {exc}") from None
 

@@ -29,10 +29,12 @@ from hrcsafe.runtime.clock import Clock, SimulatedClock, WallClock
 from hrcsafe.runtime.controllers import CONTROLLERS, build_controller
 from hrcsafe.runtime.estimator import Calibration, EstimatorCounters, HumanStateEstimator
 from hrcsafe.runtime.filter import Command, SafetyFilter
+from hrcsafe.runtime.hidden_parts import HiddenPartBound
 from hrcsafe.runtime.runtime import (
     CycleObserver,
     HumanPerception,
     RuntimeStats,
+    SafetyCycle,
     SafetyRuntime,
     Schedule,
 )
@@ -49,6 +51,7 @@ __all__ = [
     "EstimatorCounters",
     "EstimatorSettings",
     "FrameReplay",
+    "HiddenPartBound",
     "HumanPerception",
     "HumanStateEstimator",
     "JointAcceleration",
@@ -59,6 +62,7 @@ __all__ = [
     "PathTracker",
     "Robot",
     "RuntimeStats",
+    "SafetyCycle",
     "SafetyFilter",
     "SafetyRuntime",
     "Schedule",

@@ -7,8 +7,8 @@ While the operator stands still in front of the cameras:
 * the main camera's pose in the robot frame comes from a marker on the table (eq. 20,
   :func:`~hrcsafe.geometry.calibration.camera_to_robot`);
 * the Skeleton Bones reference lengths are the median bone lengths of the standing frames,
-  seen through the calibrated main camera; the joints seen are the ones the hidden-body-part
-  rule watches.
+  seen through the calibrated main camera (the hidden-body-part rule bounds hidden joints by
+  them; bones never seen count as unknown).
 
 :func:`calibrate_cell` does this from recorded frames and the marker detection, whatever
 produced them (the simulator's cameras, or a real cell's).

@@ -23,7 +23,14 @@ SPIN_S = 2e-4
 
 
 class Clock(Protocol):
-    """What the runtime needs of a clock."""
+    """What the runtime needs of a clock.
+
+    ``real_time`` says whether compute time passes on this clock: on a wall clock a safety
+    cycle that computes longer than its period overruns its deadline; on a simulated clock
+    computing takes no time (only a late tick, ``now()`` beyond the tick's time, is one).
+    """
+
+    real_time: bool
 
     def now(self) -> float:
         """The current time [s]."""
@@ -36,6 +43,8 @@ class Clock(Protocol):
 
 class WallClock:
     """Real time since the clock was made (or :meth:`restart`)."""
+
+    real_time = True
 
     def __init__(self) -> None:
         self._t0 = time.perf_counter()
@@ -65,6 +74,8 @@ class SimulatedClock:
     advance : callable, optional
         ``advance(k_from, k_to)``: move the simulated world from step ``k_from`` to ``k_to``.
     """
+
+    real_time = False
 
     def __init__(self, step_s: float, advance: Callable[[int, int], None] | None = None) -> None:
         if not step_s > 0:

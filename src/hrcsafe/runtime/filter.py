@@ -3,32 +3,33 @@
 :meth:`SafetyFilter.step` is the whole cycle: the robot's kinematics, the nominal command (the
 built-in path tracker of eq. 21, or an external command), the rows of every barrier
 (eqs. 8-16), the bounds of every joint limit, the QP of eq. 17 and its solution, and the
-fallback when there is none.  Three ways out of a cycle, the :class:`Command`'s ``mode``:
+fallback when there is none.  Four ways out of a cycle, the :class:`Command`'s ``mode``:
 
 ``qp``
     The QP had a solution; it is the command.
 ``fallback``
-    The QP had no solution (or a barrier row could not be formed): the commanded velocity is
-    scaled by ``fallback_factor`` per ``fallback_period`` (the paper: 20 % per 0.04 s; the
-    time-equivalent factor at other rates) until the robot stops
+    The QP had no solution (or a barrier row could not be formed, e.g. the robot is within the
+    bound of a hidden body part, or the solution broke the command contract): the commanded
+    velocity is scaled by ``fallback_factor`` per ``fallback_period`` (the paper: 20 % per
+    0.04 s; the time-equivalent factor at other rates) until the robot stops
     (:func:`~hrcsafe.control.braking.fallback_acceleration`).  Normal operation resumes as
     soon as a QP is feasible again.
 ``brake``
-    The human state cannot be used (tracker timeout, a hidden body part near the robot, a
-    malformed, non-finite, out-of-range or stale state), or the cycle failed (an exception, a
-    solution that breaks the command contract): the robot brakes to a stop at its
-    deceleration limit (:func:`~hrcsafe.control.braking.brake_acceleration`).  A safety
-    controller never keeps going on bad data.
+    The human state cannot be used (tracker timeout; a malformed, non-finite, out-of-range,
+    stale or future-stamped state), nor the nominal command (malformed, not finite), or the
+    cycle failed (an exception): the robot brakes to a stop at its deceleration limit
+    (:func:`~hrcsafe.control.braking.brake_acceleration`).  A safety controller never keeps
+    going on bad data.
 ``stop``
     The joint state itself cannot be used (wrong shape, not finite, beyond what the arm can
     reach): no command can be computed from it, and the runtime calls the robot's own
     :meth:`~hrcsafe.robot.interface.Robot.stop` (``qdd`` is zero).
 
 **The command contract**, checked every cycle: ``qdd`` is finite; in ``qp`` mode the solution
-meets every bound (:math:`\alpha`, :math:`\beta`, the position limits) and every barrier row
+meets every bound (:math:`\\alpha`, :math:`\\beta`, the position limits) and every barrier row
 within :data:`CONTRACT_TOL` (a row that is not finite counts as violated); ``fallback`` and
 ``brake`` oppose each joint's velocity and never exceed it (they never speed a joint up).  The
-velocity bound :math:`\beta` is at most the arm's own limit per joint (a larger setting is
+velocity bound :math:`\\beta` is at most the arm's own limit per joint (a larger setting is
 clamped, with a warning), and the position limits keep the braking distance
 (:mod:`hrcsafe.control.limits`).  Any exception inside a cycle is caught, logged and counted
 (:attr:`SafetyFilter.errors`), and the robot brakes.
@@ -66,7 +67,7 @@ from hrcsafe.control.nominal import (
     NominalPolicy,
 )
 from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost, joint_cost
-from hrcsafe.control.solver import QPSolution, make_solver
+from hrcsafe.control.solver import QPSolution, QPSolver, make_solver
 from hrcsafe.errors import ConfigError
 from hrcsafe.human.state import HumanState, checked_state
 from hrcsafe.robot.model import RobotKinematics, RobotModel
@@ -85,6 +86,9 @@ _COMMANDS = (CartesianAcceleration, JointAcceleration, JointVelocity)
 #: 20 m/s (ten times the 2 m/s of a fast walk or arm swing), 1000 m/s^2, 1000 rad/s,
 #: 1e5 rad/s^2.  Anything larger is a sensor, calibration or estimation failure.
 HUMAN_LIMITS = HumanLimits(position=50.0, velocity=20.0, acceleration=1e3, omega=1e3, alpha=1e5)
+#: How far [s] a human state's stamp may lie after the cycle's time (clock tolerance; beyond,
+#: the state is refused and the robot brakes).
+HUMAN_FUTURE_TOL_S = 0.05
 #: Largest constraint violation [rad/s^2, or the row's units] of a QP solution accepted as
 #: meeting the command contract (DAQP's solutions meet their constraints to about 1e-12).
 CONTRACT_TOL = 1e-6
@@ -195,7 +199,7 @@ class SafetyFilter:
             )
         arm = JointLimits(settings.alpha, self.beta, robot.q_lower, robot.q_upper)
         self.limits: tuple[JointLimit, ...] = (arm, *limits)
-        self.solver = make_solver(solver)
+        self.solver: QPSolver = make_solver(solver)
         self.joints_per_person = joints_per_person
         self.fallback_steps = 0
         self.brake_steps = 0
@@ -203,6 +207,7 @@ class SafetyFilter:
         self.errors = 0
         self.contract_violations = 0
         self._last_mode: Mode = "qp"
+        self._failing = False
         nv = robot.nv
         self._q_lo = robot.q_lower - JOINT_STATE_TOL_RAD
         self._q_hi = robot.q_upper + JOINT_STATE_TOL_RAD
@@ -224,7 +229,8 @@ class SafetyFilter:
     def _cost(self, nominal: NominalCommand, kin: RobotKinematics) -> tuple[FloatArray, FloatArray]:
         s = self.settings
         if isinstance(nominal, CartesianAcceleration):
-            return cartesian_cost(kin.ee_jacobian, nominal.xdd, kin.ee_drift, s.damping)
+            xdd = np.ascontiguousarray(nominal.xdd, dtype=np.float64)
+            return cartesian_cost(kin.ee_jacobian, xdd, kin.ee_drift, s.damping)
         if isinstance(nominal, JointAcceleration):
             return joint_cost(nominal.qdd, s.damping)
         if isinstance(nominal, JointVelocity):
@@ -266,6 +272,11 @@ class SafetyFilter:
             return None, (
                 f"stale human state: {age:.3f} s old "
                 f"(max_human_age_s = {self.settings.max_human_age_s} s)"
+            )
+        if not age >= -HUMAN_FUTURE_TOL_S:
+            return None, (
+                f"human state stamped {-age:.3f} s in the future (clock tolerance "
+                f"{HUMAN_FUTURE_TOL_S} s)"
             )
         code = human_check(
             checked.positions,
@@ -321,11 +332,16 @@ class SafetyFilter:
         kin: RobotKinematics | None = None
         try:
             kin = self.robot.kinematics(q, qd)
-            return self._cycle(t0, t, kin, human, nominal, speed_scale)
+            cmd = self._cycle(t0, t, kin, human, nominal, speed_scale)
         except Exception as exc:  # a safety cycle never raises: it brakes
             self.errors += 1
-            log.error("t=%.3f s: exception in the safety cycle, braking", t, exc_info=True)
+            # the traceback once per run of failing cycles, then at debug level
+            level = logging.DEBUG if self._failing else logging.ERROR
+            log.log(level, "t=%.3f s: exception in the safety cycle, braking", t, exc_info=True)
+            self._failing = True
             return self._brake(t0, t, qd, f"{type(exc).__name__} in the safety cycle: {exc}", kin)
+        self._failing = False
+        return cmd
 
     def _cycle(
         self,
@@ -346,6 +362,9 @@ class SafetyFilter:
         else:
             # the policy does not advance while the robot brakes for an unusable human state
             command = nominal.command(t, kin, 0.0 if why else speed_scale)
+        bad_nominal = _nominal_problem(command, kin.qd.shape[0])
+        if bad_nominal:
+            return self._brake(t0, t, qd, bad_nominal, kin)
         if human is None or why:
             return self._brake(t0, t, qd, why, kin, command)
         rows = tuple([b.rows(kin, human) for b in self.barriers])
@@ -378,6 +397,8 @@ class SafetyFilter:
                 )
             else:
                 reason = ""
+        if reason and human.reason:  # e.g. which hidden body parts are bounded
+            reason = f"{reason} ({human.reason})"
         if reason or solution is None:
             self.fallback_steps += 1
             self._note("fallback", t, self.fallback_steps, reason)
@@ -443,6 +464,27 @@ class SafetyFilter:
             None,
             (time.perf_counter_ns() - t0) / 1e3,
         )
+
+
+#: The array of each nominal command type and its length (``None``: the robot's joints).
+_NOMINAL_FIELDS = {CartesianAcceleration: ("xdd", 6), JointAcceleration: ("qdd", None)}
+
+
+def _nominal_problem(command: object, nv: int) -> str:
+    """Why ``command`` cannot be followed ("" when it can): one of the nominal command types,
+    its array finite real numbers of the right length (6 for a Cartesian acceleration, ``nv``
+    otherwise)."""
+    if not isinstance(command, _COMMANDS):
+        return f"nominal command of unknown type {type(command).__name__}"
+    name, n = _NOMINAL_FIELDS.get(type(command), ("qd", None))
+    x = getattr(command, name)
+    n = nv if n is None else n
+    if not isinstance(x, np.ndarray) or x.shape != (n,) or x.dtype.kind not in "fiu":
+        shape = getattr(x, "shape", type(x).__name__)
+        return f"nominal {type(command).__name__}.{name} must be {n} numbers, got {shape}"
+    if not np.isfinite(x).all():
+        return f"nominal {type(command).__name__}.{name} is not finite"
+    return ""
 
 
 def _never_faster(qdd: FloatArray, qd: FloatArray, period: float) -> FloatArray:

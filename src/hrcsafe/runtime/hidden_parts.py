@@ -19,9 +19,10 @@ This is the rule's liveness: it never stops the robot by itself.  The robot keep
 and only the barrier rows of the inflated capsules constrain it: a robot moving away from a
 possible hidden part is free to, and one inside the bound falls back and stops (the
 fallback's reason names the hidden joints).  A hidden root with every tracked joint far from
-the robot changes nothing near it.  Bone lengths never measured (a joint never seen at set-up)
-count :data:`UNKNOWN_BONE_M` each.  Joints that the person's body does not have (``body``:
-e.g. the legs of an upper-body recording) are not bounded.
+the robot changes nothing near it.  A bone never measured (a joint never seen at set-up)
+counts the skeleton's adult maximum for it (``Skeleton.max_bone_m``: 0.15 m from the pelvis to
+a hip, 0.55 m for a thigh).  Joints that the person's body does not have (``body``: e.g. the
+legs of an upper-body recording) are not bounded.
 """
 
 from __future__ import annotations
@@ -38,17 +39,15 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-#: Length [m] counted for a bone whose reference length is unknown (never seen at set-up): a
-#: long human bone (a thigh is about 0.45 m).
-UNKNOWN_BONE_M = 0.5
-
 
 def bone_path_lengths(skeleton: Skeleton, bones: BoneReference) -> FloatArray:
     """:math:`L_{jk}` [m] for every pair of joints: the summed reference bone lengths along
-    the undirected bone tree (:data:`UNKNOWN_BONE_M` for unknown bones; 0 on the diagonal)."""
+    the undirected bone tree (a bone never measured counts its adult maximum,
+    :meth:`Skeleton.max_bone_lengths`; 0 on the diagonal)."""
     J = skeleton.n_joints
     lengths = np.asarray(bones.lengths, dtype=float).copy()
-    lengths[~np.isfinite(lengths)] = UNKNOWN_BONE_M
+    unknown = ~np.isfinite(lengths)
+    lengths[unknown] = skeleton.max_bone_lengths()[unknown]
     L = np.full((J, J), np.inf)
     np.fill_diagonal(L, 0.0)
     for j, parent in enumerate(skeleton.parents.tolist()):

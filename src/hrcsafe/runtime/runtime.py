@@ -21,11 +21,11 @@ and a real cell behave the same.
 state invalid (the filter brakes); one in the speed scaling makes the scale 0; the filter
 never raises (it brakes); a filter cycle in mode ``stop`` (an unusable joint state) and any
 exception from the robot call :meth:`~hrcsafe.robot.interface.Robot.stop`.  A **deadline
-monitor** counts the filter cycles over their deadline (compute time, or the lateness of the
-cycle's start, longer than the optimizer period); ``max_overruns`` consecutive ones stop the
-robot until a cycle is on time again.  Every such event is logged and counted
-(:class:`RuntimeStats`).  If the runtime itself stalls or dies, the robot's watchdog stops the
-arm (``LoopSettings.watchdog_s``).
+monitor** counts the filter cycles over their deadline (the lateness of the cycle's start or,
+on a real-time clock, its compute time longer than the optimizer period); ``max_overruns``
+consecutive ones stop the robot until a cycle is on time again.  Every such event is logged and
+counted (:class:`RuntimeStats`).  If the runtime itself stalls or dies, the robot's watchdog
+stops the arm (``LoopSettings.watchdog_s``).
 """
 
 from __future__ import annotations
@@ -41,9 +41,9 @@ from numpy.typing import NDArray
 from hrcsafe.control.baselines import SpeedScaling
 from hrcsafe.control.nominal import NominalCommand, NominalPolicy
 from hrcsafe.human.state import HumanState
-from hrcsafe.robot.interface import Robot
+from hrcsafe.robot.interface import JointState, Robot
 from hrcsafe.runtime.clock import Clock
-from hrcsafe.runtime.filter import Command, SafetyFilter
+from hrcsafe.runtime.filter import Command
 from hrcsafe.settings import ControllerSettings, LoopSettings, check_rates
 
 FloatArray = NDArray[np.float64]
@@ -59,6 +59,26 @@ class HumanPerception(Protocol):
 
     def update(self, t: float, q: FloatArray) -> HumanState:
         """The human state at time ``t`` [s] for the robot at joint positions ``q`` [rad]."""
+        ...
+
+
+class SafetyCycle(Protocol):
+    """What the runtime needs of its safety cycle (a :class:`~hrcsafe.runtime.filter.SafetyFilter`,
+    or a wrapper of one)."""
+
+    settings: ControllerSettings
+
+    def step(
+        self,
+        t: float,
+        q: FloatArray,
+        qd: FloatArray,
+        human: HumanState,
+        nominal: NominalCommand | NominalPolicy,
+        *,
+        speed_scale: float = 1.0,
+    ) -> Command:
+        """One safety cycle (:meth:`SafetyFilter.step`); never raises."""
         ...
 
 
@@ -150,8 +170,8 @@ class SafetyRuntime:
         The arm (simulated or real).
     perception : HumanPerception
         Where the human state comes from.
-    safety_filter : SafetyFilter
-        The safety cycle.
+    safety_filter : SafetyCycle
+        The safety cycle (a :class:`~hrcsafe.runtime.filter.SafetyFilter`).
     nominal : NominalPolicy or NominalCommand
         The nominal motion: a policy (the built-in path tracker) or a fixed external command;
         :meth:`set_nominal` replaces it (a planner's stream).
@@ -167,7 +187,7 @@ class SafetyRuntime:
         self,
         robot: Robot,
         perception: HumanPerception,
-        safety_filter: SafetyFilter,
+        safety_filter: SafetyCycle,
         nominal: NominalPolicy | NominalCommand,
         schedule: Schedule,
         *,
@@ -188,6 +208,7 @@ class SafetyRuntime:
         self._modes = {"qp": 0, "fallback": 0, "brake": 0, "stop": 0}
         self._errors = {"perception": 0, "speed_scaling": 0, "robot": 0}
         self._late_s = 0.0
+        self._real_time = True
         self._overrun_streak = 0
         self._overruns = 0
         self._overrun_stops = 0
@@ -202,11 +223,23 @@ class SafetyRuntime:
         """Run the tasks due at step ``k`` (time ``k * step_s``)."""
         sch = self.schedule
         t = k * sch.step_s
-        if k % sch.perception_every == 0:
-            self.human = self._perceive(t)
+        perceive = k % sch.perception_every == 0
+        control = k % sch.filter_every == 0
+        js: JointState | None = None
+        if perceive or control:  # one joint state for both tasks of this step
+            try:
+                js = self.robot.state()
+            except Exception:
+                self._robot_failed(t, "state")
+        if perceive:
+            self.human = (
+                self._perceive(t, js.q)
+                if js is not None
+                else HumanState.invalid(t, 1, "the robot's state() failed")
+            )
             self._counts["perception"] += 1
-        if k % sch.filter_every == 0:
-            self._filter(t)
+        if control and js is not None:
+            self._filter(t, js)
         if k % sch.bridge_every == 0 and self._pending is not None:
             try:
                 self.robot.command(self._pending)
@@ -214,23 +247,18 @@ class SafetyRuntime:
             except Exception:
                 self._robot_failed(t, "command")
 
-    def _perceive(self, t: float) -> HumanState:
+    def _perceive(self, t: float, q: FloatArray) -> HumanState:
         try:
-            return self.perception.update(t, self.robot.state().q)
+            return self.perception.update(t, q)
         except Exception as exc:
             self._errors["perception"] += 1
             log.error("t=%.3f s: exception in the perception", t, exc_info=True)
             return HumanState.invalid(t, 1, f"perception failed: {type(exc).__name__}: {exc}")
 
-    def _filter(self, t: float) -> None:
+    def _filter(self, t: float, js: JointState) -> None:
         human = self.human
         if human is None:  # no perception yet: the filter brakes on it
             human = HumanState.invalid(t, 1, "no perception yet")
-        try:
-            js = self.robot.state()
-        except Exception:
-            self._robot_failed(t, "state")
-            return
         scale = 1.0
         if self.speed_scaling is not None:
             try:
@@ -258,7 +286,8 @@ class SafetyRuntime:
         """Count an overrun (compute time or start lateness over the period); ``True`` while
         ``max_overruns`` consecutive ones hold the robot stopped."""
         period_us = self.safety_filter.settings.period * 1e6
-        if cmd.cycle_us > period_us or self._late_s * 1e6 > period_us:
+        computed_late = self._real_time and cmd.cycle_us > period_us
+        if computed_late or self._late_s * 1e6 > period_us:
             self._overruns += 1
             self._overrun_streak += 1
         else:
@@ -294,6 +323,7 @@ class SafetyRuntime:
         sch = self.schedule
         n = round(duration_s / sch.step_s)
         late = skipped = 0
+        self._real_time = bool(clock.real_time)
         k = 0
         while k < n:
             self._late_s = clock.now() - k * sch.step_s

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from hrcsafe.errors import ConfigError
+from hrcsafe.sim.faults import FAULTS
 from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.scenario import Scenario, parse_scenario
 
@@ -52,6 +53,7 @@ class RunRecord:
     scenario_toml: str
     drawn: dict[str, Any]
     summaries: dict[str, dict[str, Any]]
+    fault: str = "none"
 
 
 def _vicon_placement(name: str, data_dir: Any, rng: np.random.Generator) -> dict[str, Any]:
@@ -175,12 +177,30 @@ def _toml(raw: dict[str, Any]) -> str:
     return dumps(raw)
 
 
-def run_variant(payload: tuple[int, str, dict[str, Any], tuple[str, ...], str]) -> RunRecord:
+Payload = tuple[int, str, dict[str, Any], tuple[str, ...], str, str]
+
+
+def run_variant(payload: Payload) -> RunRecord:
     """Run one variant (a picklable top-level function for worker processes and Dask)."""
-    index, text, drawn, controllers, preset = payload
+    index, text, drawn, controllers, preset, fault = payload
     scenario = parse_scenario(text, f"campaign variant {index}")
     summaries = {c: simulate(scenario, c, preset).summary for c in controllers}
-    return RunRecord(index, text, drawn, summaries)
+    return RunRecord(index, text, drawn, summaries, fault)
+
+
+def fault_table(base: Scenario, seed: int, index: int, kind: str) -> dict[str, Any]:
+    """The ``[faults]`` table of fault ``kind`` for variant ``index``: a start drawn in the
+    run's middle (after the set-up's first half second, at least 1.5 s before the end), a
+    duration of 0.5-1.5 s, the main or the secondary camera (from
+    ``default_rng([seed, index, 1000 + k])``, ``k`` the fault's place in :data:`FAULTS`)."""
+    rng = np.random.default_rng([seed, index, 1000 + FAULTS.index(kind)])
+    latest = max(0.5, base.duration_s - 1.5)
+    return {
+        "kind": kind,
+        "start_s": float(rng.uniform(0.5, latest)),
+        "duration_s": float(rng.uniform(0.5, 1.5)),
+        "camera": "main" if rng.uniform() < 0.5 else "secondary",
+    }
 
 
 def _quantiles(x: Sequence[float]) -> dict[str, float | None]:
@@ -226,6 +246,41 @@ def aggregate(records: Sequence[RunRecord], controllers: Sequence[str]) -> dict[
     return out
 
 
+def _run_all(
+    payloads: Sequence[Payload],
+    workers: int,
+    backend: str,
+    address: str | None,
+    progress: Callable[[int, int], None] | None,
+) -> list[RunRecord]:
+    """Every payload's record, on the backend (in payload order)."""
+    records: list[RunRecord] = []
+    total = len(payloads)
+
+    def done(rec: RunRecord) -> None:
+        records.append(rec)
+        if progress is not None:
+            progress(len(records), total)
+
+    if backend == "dask":
+        from dask.distributed import Client, as_completed
+
+        with Client(address) as client:
+            futures = client.map(run_variant, payloads, pure=False)
+            for fut in as_completed(futures):
+                done(fut.result())
+    elif workers == 1:
+        for p in payloads:
+            done(run_variant(p))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for rec in pool.map(run_variant, payloads, chunksize=1):
+                done(rec)
+    order = {(p[5], p[0]): k for k, p in enumerate(payloads)}
+    records.sort(key=lambda r: order[(r.fault, r.index)])
+    return records
+
+
 def run_campaign(
     base: Scenario,
     runs: int,
@@ -239,6 +294,7 @@ def run_campaign(
     address: str | None = None,
     out_dir: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
+    faults: bool = False,
 ) -> dict[str, Any]:
     """Run ``runs`` variants of ``base`` with each controller and aggregate (module docstring).
 
@@ -247,6 +303,11 @@ def run_campaign(
     backend : {"process", "dask"}
         Local worker processes (``workers`` of them), or a Dask cluster at ``address``
         (``pip install hrcsafe[dask]``).
+    faults : bool
+        Run the fault matrix instead (:data:`~hrcsafe.sim.faults.FAULTS`): every variant
+        once with each fault (:func:`fault_table`); the result's ``faults`` object has, per
+        fault and controller, :func:`aggregate_faults`.  Camera faults need
+        ``perception = "cameras"``.
     """
     if runs < 1:
         raise ConfigError("runs", runs, "an integer >= 1")
@@ -256,47 +317,74 @@ def run_campaign(
         raise ConfigError("backend", backend, f"one of {', '.join(BACKENDS)}")
     if backend == "dask" and not address:
         raise ConfigError("address", address, "the scheduler address of a Dask cluster")
-    payloads = []
+    if faults and perception != "cameras":
+        raise ConfigError("perception", perception, '"cameras" for a fault campaign')
+    payloads: list[Payload] = []
     for i in range(runs):
         sc, drawn = make_variant(base, seed, i, perception)
-        payloads.append((i, sc.to_toml(), drawn, tuple(controllers), preset))
-    records: list[RunRecord] = []
-    done = 0
-    if backend == "dask":
-        from dask.distributed import Client, as_completed
-
-        with Client(address) as client:
-            futures = client.map(run_variant, payloads, pure=False)
-            for fut in as_completed(futures):
-                records.append(fut.result())
-                done += 1
-                if progress is not None:
-                    progress(done, runs)
-    elif workers == 1:
-        for p in payloads:
-            records.append(run_variant(p))
-            done += 1
-            if progress is not None:
-                progress(done, runs)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for rec in pool.map(run_variant, payloads, chunksize=1):
-                records.append(rec)
-                done += 1
-                if progress is not None:
-                    progress(done, runs)
-    records.sort(key=lambda r: r.index)
+        if not faults:
+            payloads.append((i, sc.to_toml(), drawn, tuple(controllers), preset, "none"))
+            continue
+        for kind in FAULTS:
+            fault = fault_table(base, seed, i, kind)
+            text = sc.with_changes(faults=fault).to_toml()
+            payloads.append((i, text, {**drawn, "fault": fault}, tuple(controllers), preset, kind))
+    records = _run_all(payloads, workers, backend, address, progress)
     result: dict[str, Any] = {
         "scenario": base.name,
         "runs": runs,
         "seed": seed,
         "preset": preset,
         "perception": perception,
-        "controllers": aggregate(records, controllers),
     }
+    if faults:
+        result["faults"] = {
+            kind: aggregate_faults([r for r in records if r.fault == kind], controllers)
+            for kind in FAULTS
+        }
+    else:
+        result["controllers"] = aggregate(records, controllers)
     if out_dir is not None:
         result["saved_scenarios"] = save_failures(records, controllers, out_dir, preset)
     return result
+
+
+def aggregate_faults(
+    records: Sequence[RunRecord], controllers: Sequence[str]
+) -> dict[str, dict[str, Any]]:
+    """Per controller, the runs of one fault: ``runs``, ``contact_runs``,
+    ``robot_caused_contact_runs``, ``time_to_stop_s`` (``median``, ``max`` over the runs that
+    stopped after the fault), ``never_stopped_runs``, ``stopped_s_total``, and for
+    ``loop_dies`` ``within_stop_bound_runs`` (runs at rest within the watchdog time plus the
+    arm's stopping time)."""
+    out: dict[str, dict[str, Any]] = {}
+    for c in controllers:
+        sums = [r.summaries[c] for r in records]
+        stops = [s["fault"]["time_to_stop_s"] for s in sums]
+        times = [x for x in stops if x is not None]
+        entry: dict[str, Any] = {
+            "runs": len(sums),
+            "contact_runs": int(sum(s["contact_steps"] > 0 for s in sums)),
+            "robot_caused_contact_runs": int(
+                sum(s.get("robot_caused_contact_steps", 0) > 0 for s in sums)
+            ),
+            "time_to_stop_s": {
+                "median": float(np.median(times)) if times else None,
+                "max": float(np.max(times)) if times else None,
+            },
+            "never_stopped_runs": int(sum(x is None for x in stops)),
+            "stopped_s_total": float(sum(s["stopped_s"] for s in sums)),
+        }
+        bounds = [s["fault"].get("stop_bound_s") for s in sums]
+        if any(b is not None for b in bounds):
+            entry["within_stop_bound_runs"] = int(
+                sum(
+                    x is not None and b is not None and x <= b
+                    for x, b in zip(stops, bounds, strict=True)
+                )
+            )
+        out[c] = entry
+    return out
 
 
 def save_failures(
@@ -314,7 +402,8 @@ def save_failures(
         if not bad:
             continue
         out_dir.mkdir(parents=True, exist_ok=True)
-        path = out_dir / f"variant_{r.index:04d}.toml"
+        stem = f"variant_{r.index:04d}" + ("" if r.fault == "none" else f"_{r.fault}")
+        path = out_dir / f"{stem}.toml"
         notes = [
             f"campaign variant {r.index}: replay with "
             f"`hrcsafe run {path.name} --controller NAME --preset {preset}`"

@@ -34,8 +34,9 @@ from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.clock import SimulatedClock
 from hrcsafe.runtime.controllers import CONTROLLERS, build_controller
 from hrcsafe.runtime.filter import Command
-from hrcsafe.runtime.runtime import SafetyRuntime, Schedule
+from hrcsafe.runtime.runtime import SafetyCycle, SafetyRuntime, Schedule
 from hrcsafe.settings import ControllerSettings, LoopSettings, controller_settings, loop_settings
+from hrcsafe.sim.faults import CAMERA_FAULTS, FaultyCycle, LateClock, fault_summary
 from hrcsafe.sim.humans import build_human
 from hrcsafe.sim.metrics import (
     GOAL_TOLERANCE,
@@ -44,7 +45,7 @@ from hrcsafe.sim.metrics import (
     path_deviation,
     score_run,
 )
-from hrcsafe.sim.perception import Perception, build_perception
+from hrcsafe.sim.perception import CameraPerception, Perception, build_perception
 from hrcsafe.sim.robot import SimulatedRobot
 from hrcsafe.sim.scenario import Scenario
 
@@ -239,11 +240,30 @@ def simulate(
     def advance(k0: int, k1: int) -> None:
         arm.advance(k1 - k0, dt, log_q[k0:k1], log_qd[k0:k1])
 
+    fault = scenario.faults
+    cycle: SafetyCycle = safety_filter
+    if fault.kind in CAMERA_FAULTS:
+        if not isinstance(percept, CameraPerception):
+            raise ConfigError(
+                "faults.kind", fault.kind, 'a camera fault with tracking.mode = "cameras"'
+            )
+        percept.inject(fault, int(scenario.seed))
+    elif fault.kind == "solver_error":
+        cycle = FaultyCycle(safety_filter, fault)
     runtime = SafetyRuntime(
-        arm, percept, safety_filter, tracker, schedule, speed_scaling=scaling, on_cycle=rec
+        arm, percept, cycle, tracker, schedule, speed_scaling=scaling, on_cycle=rec
     )
     wall0 = time.perf_counter()
-    runtime.run(SimulatedClock(dt, advance), scenario.duration_s)
+    sim_clock = SimulatedClock(dt, advance)
+    clock: SimulatedClock | LateClock = sim_clock
+    if fault.kind == "overruns":
+        clock = LateClock(sim_clock, fault, 2.0 * cset.period)
+    if fault.kind == "loop_dies":
+        # the runtime stops at the fault; the world (and the arm, under its watchdog) goes on
+        stats = runtime.run(clock, min(fault.start_s, scenario.duration_s))
+        sim_clock.wait_until(scenario.duration_s)
+    else:
+        stats = runtime.run(clock, scenario.duration_s)
     # score the whole run at once: the ground truth after each step (never fed back)
     scores = score_run(robot, skeleton, percept.truth_many(log_t + dt), log_q, log_qd, dt)
     wall = time.perf_counter() - wall0
@@ -272,6 +292,25 @@ def simulate(
     summary = _summary(
         scenario, controller, preset, percept, cset, path, log, scores, rec, dt, wall
     )
+    summary["safety_events"] = {
+        "filter_errors": safety_filter.errors,
+        "contract_violations": safety_filter.contract_violations,
+        "stop_cycles": safety_filter.stop_steps,
+        "overruns": stats.overruns,
+        "overrun_stops": stats.overrun_stops,
+        "robot_stops": stats.robot_stops,
+        "watchdog_stops": arm.watchdog_stops,
+        "task_errors": stats.errors,
+    }
+    if fault.kind != "none":
+        summary["fault"] = fault_summary(
+            fault,
+            log_t + dt,
+            log_qd,
+            STOPPED_SPEED,
+            watchdog_s=lset.watchdog_s,
+            stop_deceleration=arm.stop_deceleration,
+        )
     return RunResult(summary, log, cset, lset)
 
 

@@ -51,6 +51,7 @@ from hrcsafe.sim.cameras import (
     default_camera_pair,
     look_at,
 )
+from hrcsafe.sim.faults import FaultSpec, FaultySource
 from hrcsafe.sim.humans import NoHuman, joint_positions_many
 from hrcsafe.sim.scenario import Scenario, TrackingSpec
 from hrcsafe.tracking.frames import SkeletonFrame
@@ -300,6 +301,23 @@ class CameraPerception:
         self._est_p: list[FloatArray] = []
         self._est_v: list[BoolArray] = []
 
+    def inject(self, fault: FaultSpec, seed: int) -> None:
+        """Put a camera fault (:mod:`hrcsafe.sim.faults`) between the cameras and the estimator:
+        on every camera for ``cameras_lost``, else on ``fault.camera`` ("" = the main one)."""
+        ids = [c.camera_id for c in self.setup.cameras]
+        if fault.kind == "cameras_lost":
+            hit = set(ids)
+        else:
+            cid = fault.camera or ids[0]
+            if cid not in ids:
+                raise ConfigError("faults.camera", fault.camera, f"one of {', '.join(ids)}")
+            hit = {cid}
+        offset = self.estimator.sensor_offset_s
+        self.estimator.sources = tuple(
+            FaultySource(cam, fault, offset, seed + k) if cfg.camera_id in hit else cam
+            for k, (cam, cfg) in enumerate(zip(self.cameras, self.setup.cameras, strict=True))
+        )
+
     def _robot_capsules(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         # the robot's configuration of this tick (every capture polled in it sees the same)
         if self._caps is None:
@@ -342,6 +360,7 @@ class CameraPerception:
                 "frames_reordered": b.frames_reordered,
                 "frames_dropped_late": b.frames_dropped_late,
                 "frames_dropped_invalid": b.frames_dropped_invalid,
+                "frames_dropped_by_reason": {k: v for k, v in b.drop_reasons.items() if v},
                 "positions_rejected": b.positions_rejected,
                 "orientations_rejected": b.orientations_rejected,
                 "initialisations": b.initialisations,

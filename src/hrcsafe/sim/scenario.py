@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hrcsafe.config import (
+    MAX_SETTINGS_FILE_BYTES,
     Instance,
     Settings,
     choice,
@@ -35,6 +36,7 @@ from hrcsafe.config import (
     numbers,
     optional,
     points,
+    read_limited,
     sequence,
     split_table,
     text,
@@ -45,6 +47,7 @@ from hrcsafe.errors import ConfigError, ScenarioError
 from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.runtime.settings import EstimatorSettings
 from hrcsafe.settings import DEFAULT_CONTROLLER, DEFAULT_LOOP, ControllerSettings, LoopSettings
+from hrcsafe.sim.faults import FaultSpec
 
 FloatArray = NDArray[np.float64]
 
@@ -384,6 +387,8 @@ class Scenario(Settings):
     tracking : TrackingSpec
     ssm, zones : SsmSettings, ZoneSettings
         The baselines' settings (``[ssm]``, ``[zones]``).
+    faults : FaultSpec
+        An injected fault (``[faults]``; :mod:`hrcsafe.sim.faults`), none by default.
     source : str
         Where it was read from.
     raw : dict
@@ -427,6 +432,7 @@ class Scenario(Settings):
     )
     ssm: SsmSettings = instance(SsmSettings, factory=SsmSettings)
     zones: ZoneSettings = instance(ZoneSettings, factory=ZoneSettings)
+    faults: FaultSpec = instance(FaultSpec, factory=FaultSpec)
     source: str = text("<string>", empty=True)
     raw: dict[str, Any] = custom(
         None,
@@ -471,7 +477,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 f"an existing .toml file or a built-in name ({', '.join(builtin_scenarios())})",
             )
         try:
-            text_ = p.read_text(encoding="utf-8")
+            text_ = read_limited(p, MAX_SETTINGS_FILE_BYTES).decode("utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError("scenario", str(p), f"a readable UTF-8 TOML file ({exc})") from None
         return parse_scenario(text_, str(p))

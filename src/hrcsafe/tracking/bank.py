@@ -311,7 +311,7 @@ class TrackerBank:
         self._drops[reason] += 1
         try:
             stamp = float(frame.stamp)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             stamp = math.nan
         return FrameResult(
             FrameStatus.DROPPED_INVALID, str(frame.camera_id), stamp, drop_reason=reason
@@ -425,7 +425,7 @@ class TrackerBank:
         """Reason of a :class:`SensorFrameError` from :meth:`_check` (failure path only)."""
         try:
             t = float(frame.stamp)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             return "stamp"
         if not np.isfinite(t):
             return "stamp"

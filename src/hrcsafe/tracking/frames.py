@@ -9,6 +9,7 @@ Invalid joints may hold anything.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -72,8 +73,10 @@ def as_float64(frame: SkeletonFrame) -> SkeletonFrame:
         return frame
     cid = frame.camera_id
     try:
+        if not isinstance(frame.stamp, numbers.Real):  # float("0.1") would parse a string
+            raise TypeError(type(frame.stamp).__name__)
         t = float(frame.stamp)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise SensorFrameError(
             f"frame from {cid!r} has a stamp that is not a number: {frame.stamp!r}", cid, math.nan
         ) from None
