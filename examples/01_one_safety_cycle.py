@@ -32,7 +32,8 @@ q = robot.inverse_kinematics(
 qd = np.zeros(robot.nv)
 person = ScriptedReach(target=(0.64, 0.04, 0.46), pelvis=(1.05, 0.05, 0.2), peak_speed=1.2)
 
-out = safety.step(0.0, q, qd, person.state(1.0), tracker)
+t = 1.0  # the cycle's time: the human state must be of this instant (not stale, not ahead)
+out = safety.step(t, q, qd, person.state(t), tracker)
 print("mode:", out.mode)
 print("commanded joint accelerations [rad/s^2]:", np.round(out.qdd, 3))
 rows = out.rows[0]
@@ -47,5 +48,5 @@ if out.solution is not None:
     )
 
 # the same filter around an external command (a planner's joint velocities)
-jog = safety.step(0.0, q, qd, person.state(1.0), JointVelocity(np.full(robot.nv, 0.2)))
+jog = safety.step(t, q, qd, person.state(t), JointVelocity(np.full(robot.nv, 0.2)))
 print("external joint-velocity command ->", jog.mode, np.round(jog.qdd, 3))

@@ -58,18 +58,20 @@ class HumanLimits(NamedTuple):
     """The largest magnitude of each component of a valid joint's motion that the safety filter
     takes as a measurement of a person (beyond it the human state is refused and the robot
     brakes): position [m] in the robot base frame, velocity [m/s], acceleration [m/s^2],
-    angular velocity [rad/s], angular acceleration [rad/s^2]."""
+    angular velocity [rad/s], angular acceleration [rad/s^2], and the largest inflation of a
+    joint's capsules [m] (hidden body parts; an inflation is never negative)."""
 
     position: float
     velocity: float
     acceleration: float
     omega: float
     alpha: float
+    inflation: float
 
 
-_HUMAN_LIMITS = types.NamedUniTuple(float64, 5, HumanLimits)
+_HUMAN_LIMITS = types.NamedUniTuple(float64, 6, HumanLimits)
 #: Outcomes of :func:`human_check`.
-HUMAN_OK, HUMAN_NON_FINITE, HUMAN_OUT_OF_RANGE = 0, 1, 2
+HUMAN_OK, HUMAN_NON_FINITE, HUMAN_OUT_OF_RANGE, HUMAN_SHAPE = 0, 1, 2, 3
 
 
 @helper
@@ -80,11 +82,33 @@ def _beyond(x, limit):
     return HUMAN_OUT_OF_RANGE if abs(x) > limit else HUMAN_OK
 
 
-@kernel(int64(_R2, _R2, _R2, _R2, _R2, _RB1, _HUMAN_LIMITS))
-def human_check(positions, velocities, accelerations, omega, alpha, joint_valid, limits):
-    """Every value of every valid joint finite and within ``limits`` (:class:`HumanLimits`):
+@kernel(int64(_R2, _R2, _R2, _R2, _R2, _R2, _RB1, _R1, int64, _HUMAN_LIMITS))
+def human_check(
+    positions, velocities, accelerations, quaternions, omega, alpha, joint_valid, inflation,
+    joints_per_person, limits,
+):  # fmt: skip
+    """A human state's arrays: ``n`` joints, a positive multiple of ``joints_per_person``,
+    ``(n, 3)`` arrays (``(n, 4)`` quaternions), ``n`` or no inflations, else
+    :data:`HUMAN_SHAPE`; then every value of every valid joint finite and within ``limits``
+    (:class:`HumanLimits`) and every inflation within ``[0, limits.inflation]``:
     :data:`HUMAN_OK`, else the first problem found (:data:`HUMAN_NON_FINITE` or
     :data:`HUMAN_OUT_OF_RANGE`)."""
+    n = joint_valid.shape[0]
+    if n < 1 or n % joints_per_person != 0:
+        return HUMAN_SHAPE
+    for a in (positions, velocities, accelerations, omega, alpha):
+        if a.shape[0] != n or a.shape[1] != 3:
+            return HUMAN_SHAPE
+    if quaternions.shape[0] != n or quaternions.shape[1] != 4:
+        return HUMAN_SHAPE
+    if inflation.shape[0] != 0 and inflation.shape[0] != n:
+        return HUMAN_SHAPE
+    for i in range(inflation.shape[0]):
+        code = _beyond(inflation[i], limits.inflation)
+        if code != HUMAN_OK:
+            return code
+        if inflation[i] < 0.0:
+            return HUMAN_OUT_OF_RANGE
     for i in range(joint_valid.shape[0]):
         if not joint_valid[i]:
             continue
@@ -99,6 +123,26 @@ def human_check(positions, velocities, accelerations, omega, alpha, joint_valid,
                 if code != HUMAN_OK:
                     return code
     return HUMAN_OK
+
+
+#: Outcomes of :func:`bounded`.
+BOUNDED_OK, BOUNDED_NON_FINITE, BOUNDED_OUT_OF_RANGE = 0, 1, 2
+
+
+@kernel(int64(_R1, _R1, _R1))
+def bounded(x, lo, hi):
+    """Every ``x[i]`` finite and within ``[lo[i], hi[i]]``: :data:`BOUNDED_OK`, else the first
+    problem found (:data:`BOUNDED_NON_FINITE` or :data:`BOUNDED_OUT_OF_RANGE`; the latter also
+    when ``x`` is longer than a bound: bounds may be longer than ``x``)."""
+    if x.shape[0] > lo.shape[0] or x.shape[0] > hi.shape[0]:
+        return BOUNDED_OUT_OF_RANGE
+    for i in range(x.shape[0]):
+        v = x[i]
+        if not math.isfinite(v):
+            return BOUNDED_NON_FINITE
+        if v < lo[i] or v > hi[i]:
+            return BOUNDED_OUT_OF_RANGE
+    return BOUNDED_OK
 
 
 # ------------------------------------------------------------------- barrier rows (eqs. 7-17)

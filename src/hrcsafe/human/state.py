@@ -107,9 +107,6 @@ def inflated_radii(
     return radius + np.maximum(infl[proximal], infl[distal])
 
 
-#: Largest accepted :attr:`HumanState.inflation` [m].
-MAX_INFLATION_M = 10.0
-
 #: Array attributes of a :class:`HumanState` and the number of columns of each.
 _COLUMNS = (
     ("positions", 3),
@@ -127,8 +124,9 @@ def checked_state(state: object, joints_per_person: int) -> HumanState | str:
 
     The arrays must have ``n`` rows, ``n`` a positive multiple of ``joints_per_person`` (one
     block per person), 3 columns (4 for the quaternions), real dtypes (float32 is converted);
-    ``joint_valid`` is ``n`` booleans, ``valid`` a bool and ``stamp`` a finite number.  Values
-    are not checked here (the safety filter checks their finiteness and range).
+    ``joint_valid`` is ``n`` booleans, ``inflation`` ``None`` or ``n`` real numbers, ``valid`` a
+    bool and ``stamp`` a finite number.  Values are not checked here (the safety filter checks
+    their finiteness and range, the inflation's included).
     """
     if not isinstance(state, HumanState):
         return f"not a HumanState: {type(state).__name__}"
@@ -163,8 +161,6 @@ def checked_state(state: object, joints_per_person: int) -> HumanState | str:
     if infl is not None:
         if not isinstance(infl, np.ndarray) or infl.shape != (n,) or infl.dtype.kind not in "fiu":
             return f"inflation must be {n} real numbers, got {getattr(infl, 'shape', infl)!r}"
-        if not ((infl >= 0) & (infl <= MAX_INFLATION_M)).all():
-            return f"inflation must be within [0, {MAX_INFLATION_M}] m (and finite)"
         if infl.dtype != np.float64 or not infl.flags.c_contiguous:
             infl = np.ascontiguousarray(infl, dtype=np.float64)
             converted = True

@@ -51,9 +51,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hrcsafe.control._kernels import (
+    BOUNDED_NON_FINITE,
+    BOUNDED_OK,
     HUMAN_NON_FINITE,
     HUMAN_OK,
+    HUMAN_SHAPE,
     HumanLimits,
+    bounded,
     human_check,
 )
 from hrcsafe.control.barriers import Barrier, BarrierRows
@@ -85,7 +89,9 @@ _COMMANDS = (CartesianAcceleration, JointAcceleration, JointVelocity)
 #: a person (beyond them the state is refused and the robot brakes): 50 m from the robot base,
 #: 20 m/s (ten times the 2 m/s of a fast walk or arm swing), 1000 m/s^2, 1000 rad/s,
 #: 1e5 rad/s^2.  Anything larger is a sensor, calibration or estimation failure.
-HUMAN_LIMITS = HumanLimits(position=50.0, velocity=20.0, acceleration=1e3, omega=1e3, alpha=1e5)
+HUMAN_LIMITS = HumanLimits(
+    position=50.0, velocity=20.0, acceleration=1e3, omega=1e3, alpha=1e5, inflation=10.0
+)
 #: How far [s] a human state's stamp may lie after the cycle's time (clock tolerance; beyond,
 #: the state is refused and the robot brakes).
 HUMAN_FUTURE_TOL_S = 0.05
@@ -212,6 +218,10 @@ class SafetyFilter:
         self._q_lo = robot.q_lower - JOINT_STATE_TOL_RAD
         self._q_hi = robot.q_upper + JOINT_STATE_TOL_RAD
         self._qd_max = JOINT_SPEED_FACTOR * robot.qd_limit
+        self._qd_min = -self._qd_max
+        self._inf = np.full(max(nv, 6), np.inf)
+        self._minus_inf = -self._inf
+        self._no_inflation = np.zeros(0)
         self._zero = np.zeros(nv)
         self._zero.flags.writeable = False
 
@@ -244,17 +254,32 @@ class SafetyFilter:
         positions within the arm's limits (:data:`JOINT_STATE_TOL_RAD`) and ``nv`` finite
         velocities within :data:`JOINT_SPEED_FACTOR` times its speed limits."""
         nv = self.robot.nv
-        for name, x in (("q", q), ("qd", qd)):
+        if (  # the common case: two compiled calls
+            type(q) is np.ndarray
+            and type(qd) is np.ndarray
+            and q.dtype is _F64
+            and qd.dtype is _F64
+            and q.shape == (nv,)
+            and qd.shape == (nv,)
+            and bounded(q, self._q_lo, self._q_hi) == BOUNDED_OK
+            and bounded(qd, self._qd_min, self._qd_max) == BOUNDED_OK
+        ):
+            return ""
+        # the general path, which says what is wrong
+        for name, x, lo, hi in (
+            ("q", q, self._q_lo, self._q_hi),
+            ("qd", qd, self._qd_min, self._qd_max),
+        ):
             if not isinstance(x, np.ndarray) or x.shape != (nv,) or x.dtype.kind not in "fiu":
                 shape = getattr(x, "shape", type(x).__name__)
                 return f"joint state {name} must be {nv} real numbers, got shape {shape}"
-            if not np.isfinite(x).all():
+            code = bounded(x if x.dtype == np.float64 else x.astype(np.float64), lo, hi)
+            if code == BOUNDED_NON_FINITE:
                 return f"joint state {name} is not finite: {x.tolist()}"
-        assert isinstance(q, np.ndarray) and isinstance(qd, np.ndarray)  # for mypy
-        if ((q < self._q_lo) | (q > self._q_hi)).any():
-            return f"joint positions {q.tolist()} beyond the arm's limits"
-        if (np.abs(qd) > self._qd_max).any():
-            return f"joint speeds {qd.tolist()} beyond {JOINT_SPEED_FACTOR} x the arm's limits"
+            if code != BOUNDED_OK:
+                if name == "q":
+                    return f"joint positions {x.tolist()} beyond the arm's limits"
+                return f"joint speeds {x.tolist()} beyond {JOINT_SPEED_FACTOR} x the arm's limits"
         return ""
 
     def human_problem(self, t: float, human: object) -> tuple[HumanState | None, str]:
@@ -262,12 +287,52 @@ class SafetyFilter:
         valid, well formed (:func:`~hrcsafe.human.state.checked_state`), not older than
         ``max_human_age_s`` at ``t``, and every valid joint finite and within
         :data:`HUMAN_LIMITS`."""
-        if isinstance(human, HumanState) and not human.valid:
+        if type(human) is HumanState and type(human.valid) is bool:
+            # the common case, checked in one compiled call (float64 arrays of any layout)
+            if not human.valid:
+                return None, human.reason or "human state invalid"
+            infl = human.inflation
+            try:
+                code = human_check(
+                    human.positions,
+                    human.velocities,
+                    human.accelerations,
+                    human.quaternions,
+                    human.omega,
+                    human.alpha,
+                    human.joint_valid,
+                    self._no_inflation if infl is None else infl,
+                    self.joints_per_person,
+                    HUMAN_LIMITS,
+                )
+            except TypeError:  # another dtype or number of dimensions: the general path
+                code = HUMAN_SHAPE
+            if code != HUMAN_SHAPE and type(human.stamp) is float:
+                return self._human_verdict(t, human, code)
+        elif isinstance(human, HumanState) and not human.valid:
             return None, human.reason or "human state invalid"
         checked = checked_state(human, self.joints_per_person)
         if isinstance(checked, str):
             return None, f"malformed human state: {checked}"
-        age = t - checked.stamp
+        code = human_check(
+            checked.positions,
+            checked.velocities,
+            checked.accelerations,
+            checked.quaternions,
+            checked.omega,
+            checked.alpha,
+            checked.joint_valid,
+            self._no_inflation if checked.inflation is None else checked.inflation,
+            self.joints_per_person,
+            HUMAN_LIMITS,
+        )
+        return self._human_verdict(t, checked, code)
+
+    def _human_verdict(
+        self, t: float, human: HumanState, code: int
+    ) -> tuple[HumanState | None, str]:
+        """The outcome of :meth:`human_problem` for a well-formed state and its check ``code``."""
+        age = t - human.stamp
         if not age <= self.settings.max_human_age_s:
             return None, (
                 f"stale human state: {age:.3f} s old "
@@ -278,19 +343,12 @@ class SafetyFilter:
                 f"human state stamped {-age:.3f} s in the future (clock tolerance "
                 f"{HUMAN_FUTURE_TOL_S} s)"
             )
-        code = human_check(
-            checked.positions,
-            checked.velocities,
-            checked.accelerations,
-            checked.omega,
-            checked.alpha,
-            checked.joint_valid,
-            HUMAN_LIMITS,
-        )
         if code == HUMAN_OK:
-            return checked, ""
+            return human, ""
         if code == HUMAN_NON_FINITE:
             return None, "non-finite human state"
+        if code == HUMAN_SHAPE:  # unreachable for a checked state
+            return None, "malformed human state"
         return None, f"human state out of range (limits {HUMAN_LIMITS})"
 
     def step(
@@ -362,7 +420,7 @@ class SafetyFilter:
         else:
             # the policy does not advance while the robot brakes for an unusable human state
             command = nominal.command(t, kin, 0.0 if why else speed_scale)
-        bad_nominal = _nominal_problem(command, kin.qd.shape[0])
+        bad_nominal = _nominal_problem(command, kin.qd.shape[0], self._minus_inf, self._inf)
         if bad_nominal:
             return self._brake(t0, t, qd, bad_nominal, kin)
         if human is None or why:
@@ -389,7 +447,10 @@ class SafetyFilter:
             solution = self.solver.solve(problem)
             if not solution.ok:
                 reason = "QP infeasible"
-            elif not (solution.max_violation <= CONTRACT_TOL and np.isfinite(solution.x).all()):
+            elif not (
+                solution.max_violation <= CONTRACT_TOL
+                and bounded(solution.x, self._minus_inf, self._inf) == BOUNDED_OK
+            ):
                 self.contract_violations += 1
                 reason = (
                     f"QP solution breaks the command contract (violation "
@@ -467,13 +528,19 @@ class SafetyFilter:
 
 
 #: The array of each nominal command type and its length (``None``: the robot's joints).
+_F64 = np.dtype(np.float64)
 _NOMINAL_FIELDS = {CartesianAcceleration: ("xdd", 6), JointAcceleration: ("qdd", None)}
 
 
-def _nominal_problem(command: object, nv: int) -> str:
+def _nominal_problem(command: object, nv: int, lo: FloatArray, hi: FloatArray) -> str:
     """Why ``command`` cannot be followed ("" when it can): one of the nominal command types,
     its array finite real numbers of the right length (6 for a Cartesian acceleration, ``nv``
-    otherwise)."""
+    otherwise; ``lo``, ``hi``: at least that many ``-inf`` and ``inf``)."""
+    if type(command) is CartesianAcceleration:  # the common case: one compiled call
+        x = command.xdd
+        if type(x) is np.ndarray and x.dtype is _F64 and x.shape == (6,):
+            if bounded(x, lo, hi) == BOUNDED_OK:  # bounded reads the first 6
+                return ""
     if not isinstance(command, _COMMANDS):
         return f"nominal command of unknown type {type(command).__name__}"
     name, n = _NOMINAL_FIELDS.get(type(command), ("qd", None))
@@ -482,7 +549,7 @@ def _nominal_problem(command: object, nv: int) -> str:
     if not isinstance(x, np.ndarray) or x.shape != (n,) or x.dtype.kind not in "fiu":
         shape = getattr(x, "shape", type(x).__name__)
         return f"nominal {type(command).__name__}.{name} must be {n} numbers, got {shape}"
-    if not np.isfinite(x).all():
+    if bounded(x if x.dtype == np.float64 else x.astype(np.float64), lo, hi) != BOUNDED_OK:
         return f"nominal {type(command).__name__}.{name} is not finite"
     return ""
 

@@ -411,8 +411,9 @@ def save_failures(
         for c in bad:
             s = r.summaries[c]
             notes.append(
-                f"{c}: contact_steps={s['contact_steps']}, qp_failures={s['qp_failures']}, "
-                f"min_separation_m={s['min_separation_m']}"
+                f"{c}: contact_steps={s['contact_steps']}, "
+                f"robot_caused_contact_steps={s.get('robot_caused_contact_steps', 0)}, "
+                f"qp_failures={s['qp_failures']}, min_separation_m={s['min_separation_m']}"
             )
         notes.append(f"drawn: {r.drawn}")
         path.write_text("\n".join(f"# {n}" for n in notes) + "\n" + r.scenario_toml)

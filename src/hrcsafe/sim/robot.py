@@ -110,7 +110,10 @@ class SimulatedRobot:
         if not self._braking and math.isfinite(self.watchdog_s):
             # the watchdog fires after the step at which watchdog_s without a command is reached
             left = self.watchdog_s - self._since_command
-            held = min(n, max(0, math.ceil(left / dt - 1e-9)))
+            if n * dt < left - 1e-9 * dt:  # the common case: the watchdog does not fire
+                held = n
+            else:
+                held = min(n, max(0, math.ceil(left / dt - 1e-9)))
         for m, braking, k0 in ((held, self._braking, 0), (n - held, True, held)):
             if m:
                 integrate_steps(
