@@ -35,6 +35,7 @@ from hrcsafe.errors import ConfigError
 
 BarrierKind = Literal["paper", "hocbf"]
 ControlPointKind = Literal["midpoint", "closest"]
+FallbackKind = Literal["graded", "paper"]
 PRESETS = ("default", "paper")
 
 
@@ -98,6 +99,30 @@ class ControllerSettings(Settings):
     governor_error : float
         Tracking error [m] at which the reference stops advancing (it advances at full rate below
         a third of it).
+    separation : bool
+        Add the separation rows (:class:`~hrcsafe.control.barriers.SeparationBarrier`): each
+        link's approach speed toward its closest body part bounded by what the arm can shed
+        before a person approaching at ``human_speed`` closes the gap (``cbf`` only).  Off by
+        default: they keep every link 0.3 m from a person it approaches, which costs the demo
+        campaign a quarter of its completed tasks (``docs/safety.md``).
+    human_speed : float
+        Approach speed bound of any body part [m/s] (ISO 13855: 2.0); the rows take the larger
+        of it and the body part's measured approach speed.
+    reaction_time : float
+        How old the tracked position may be plus the command's delay [s] (the person moves at
+        ``human_speed`` meanwhile).
+    approach_deceleration : float
+        Largest deceleration of a link's approach [m/s^2] the separation rows rely on (a link
+        gets less where its joints, at half of ``alpha``, cannot give it).
+    braking_check : bool
+        Check every command a second time, on its own code path
+        (:class:`~hrcsafe.runtime.braking_check.BrakingCheck`): braking after it must keep every
+        robot capsule clear of where each body part can be (``human_speed`` times
+        ``reaction_time`` plus the stopping time), or the robot brakes now (``cbf`` only).
+    fallback : {"graded", "paper"}
+        When the rows cannot all be met: ``graded`` solves the QP with a slack on every row,
+        weighted by how close its link is (the closest first), and pulls the rest toward braking;
+        ``paper`` scales the velocity by ``fallback_factor`` (Sec. 5.5).
     """
 
     section = "controller"
@@ -129,6 +154,12 @@ class ControllerSettings(Settings):
     max_human_age_s: float = number(0.3, lo=0.0, hi=1.0, lo_open=True, unit="s")
     governor: bool = flag(True)
     governor_error: float = number(0.3, lo=0.0, hi=10.0, lo_open=True, unit="m")
+    separation: bool = flag(False)
+    human_speed: float = number(2.0, lo=0.0, hi=10.0, unit="m/s")
+    reaction_time: float = number(0.1, lo=0.0, hi=1.0, unit="s")
+    approach_deceleration: float = number(5.0, lo=0.1, hi=100.0, unit="m/s^2")
+    braking_check: bool = flag(False)
+    fallback: FallbackKind = choice("graded", options=("graded", "paper"))
 
     @property
     def qp_dt(self) -> float:
@@ -208,6 +239,8 @@ PAPER_CONTROLLER = ControllerSettings(
     kd=(20.0, 20.0, 20.0, 10.0, 10.0, 10.0),
     feedforward=False,
     governor=False,
+    separation=False,
+    fallback="paper",
 )
 PAPER_LOOP = LoopSettings(bridge_period=0.008, tracker_period=0.04)
 

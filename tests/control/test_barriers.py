@@ -19,7 +19,9 @@ from assertions import assert_close
 from hrcsafe.control.barriers import (
     ExponentialBarrier,
     PaperBarrier,
+    SeparationBarrier,
     barrier_from_settings,
+    barriers_from_settings,
 )
 from hrcsafe.errors import GeometryError
 from hrcsafe.human.skeleton import default_skeleton
@@ -254,13 +256,18 @@ def _random_person(rng: np.random.Generator, near: np.ndarray, invalid: int = 0)
     )
 
 
-@pytest.mark.parametrize("barrier", ["hocbf", "paper"])
+@pytest.mark.parametrize("barrier", ["hocbf", "paper", "separation"])
 @pytest.mark.parametrize("point", ["closest", "midpoint"])
 def test_compiled_rows_match_the_reference_form(ur5: RobotModel, barrier: str, point: str) -> None:
     rng = np.random.default_rng(3)
-    s = controller_settings("default", {"barrier": barrier, "control_point": point})
-    b = barrier_from_settings(ur5, default_skeleton(), s)
-    assert isinstance(b, PaperBarrier if barrier == "paper" else ExponentialBarrier)
+    kind = "hocbf" if barrier == "separation" else barrier
+    s = controller_settings(
+        "default", {"barrier": kind, "control_point": point, "separation": True}
+    )
+    bs = barriers_from_settings(ur5, default_skeleton(), s)
+    b = bs[-1] if barrier == "separation" else bs[0]
+    want_cls = {"paper": PaperBarrier, "hocbf": ExponentialBarrier, "separation": SeparationBarrier}
+    assert isinstance(b, want_cls[barrier])
     for k in range(30):
         q, qd = rng.uniform(-2, 2, 6), rng.uniform(-1, 1, 6)
         kin = ur5.kinematics(q, qd)

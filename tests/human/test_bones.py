@@ -7,7 +7,7 @@ import pytest
 
 from hrcsafe.errors import ConfigError, GeometryError
 from hrcsafe.human.bone_frames import bone_frames
-from hrcsafe.human.bones import BoneReference, bone_lengths, correct_bones
+from hrcsafe.human.bones import BoneLengthTracker, BoneReference, bone_lengths, correct_bones
 from hrcsafe.human.scripted import StandingHuman
 from hrcsafe.human.skeleton import default_skeleton
 
@@ -192,3 +192,58 @@ def test_kernel_matches_the_numpy_form_bit_for_bit(reference: BoneReference) -> 
         want, n_ref = _correct_bones_numpy(p, v, reference, eps)
         np.testing.assert_array_equal(got, want)
         assert n == n_ref > 0
+
+
+def _upper_arm_scaled(positions: np.ndarray, factor: float) -> np.ndarray:
+    """``positions`` with the right upper arm ``factor`` times as long (the forearm and hand
+    moved with the elbow)."""
+    out = positions.copy()
+    sh, el = J("r_shoulder"), J("r_elbow")
+    shift = (factor - 1.0) * (positions[el] - positions[sh])
+    for k in descendants(el):
+        out[k] = out[k] + shift
+    return out
+
+
+def test_bone_tracker_replaces_a_bad_set_up_length_by_the_tracked_median() -> None:
+    """A set-up that measured the upper arm twice as long: once the arm has been tracked
+    confidently, the reference is the tracked median, and Skeleton Bones stops pulling the arm
+    off; samples from unconfident joints and implausible lengths never enter."""
+    rng = np.random.default_rng(3)
+    el = J("r_elbow")
+    true_len = float(bone_lengths(REST)[el])
+    bad = BoneReference(bone_lengths(_upper_arm_scaled(REST, 2.0)), SK)
+    tracker = BoneLengthTracker(bad, window=100, min_samples=20, sample_period_s=0.0, refresh_s=0.0)
+    conf = np.ones(SK.n_joints, bool)
+    unconf = conf.copy()
+    unconf[el] = False
+    for k in range(400):
+        frame = REST + rng.normal(0.0, 0.005, REST.shape)
+        if k % 3 == 0:  # an unconfident elbow far off, and an implausible arm: both ignored
+            tracker.update(0.01 * k, _upper_arm_scaled(frame, 3.0), unconf)
+            tracker.update(0.01 * k, _upper_arm_scaled(frame, 10.0), conf)
+        ref = tracker.update(0.01 * k, frame, conf)
+    np.testing.assert_allclose(ref.lengths[el], true_len, atol=0.005)
+    np.testing.assert_allclose(bad.lengths[el], 2 * true_len, rtol=1e-12)  # untouched
+    corrected, _ = correct_bones(REST, None, ref, 0.03)
+    np.testing.assert_allclose(corrected, REST, atol=0.02)
+    stale, _ = correct_bones(REST, None, bad, 0.03)
+    assert np.abs(stale - REST).max() > 0.2  # what the set-up reference alone would do
+
+
+def test_bone_tracker_keeps_the_set_up_value_until_it_has_enough_samples() -> None:
+    el = J("r_elbow")
+    ref0 = BoneReference(bone_lengths(_upper_arm_scaled(REST, 1.3)), SK)
+    tracker = BoneLengthTracker(
+        ref0, window=50, min_samples=10, sample_period_s=0.02, refresh_s=0.0
+    )
+    conf = np.ones(SK.n_joints, bool)
+    for k in range(9):
+        ref = tracker.update(0.02 * k, REST, conf)
+        tracker.update(0.02 * k + 0.01, REST, conf)  # too soon after: no sample
+    assert ref.lengths[el] == ref0.lengths[el]
+    ref = tracker.update(0.2, REST, conf)
+    np.testing.assert_allclose(ref.lengths[el], bone_lengths(REST)[el], rtol=1e-12)
+    assert int(tracker.samples[el]) == 10
+    with pytest.raises(ConfigError):
+        BoneLengthTracker(ref0, window=5, min_samples=6)

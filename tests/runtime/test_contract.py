@@ -1,10 +1,11 @@
 """The safety filter's command contract (``hrcsafe.runtime.filter``), on any input.
 
 ``SafetyFilter.step`` never raises; its ``qdd`` is always ``nv`` finite float64 numbers; in
-``qp`` mode the solution meets every bound and barrier row; ``fallback`` and ``brake`` never
-speed a joint up; ``stop`` exactly when the joint state is unusable.  A hypothesis property
-over random (often broken) robot states, human states and nominal commands, a seeded sweep
-that reaches every mode, and one named test per failure the filter must catch.
+``qp`` mode the solution meets every bound and barrier row; the graded fallback meets its own
+QP and every joint limit; the paper's fallback and ``brake`` never speed a joint up; ``stop``
+exactly when the joint state is unusable.  A hypothesis property over random (often broken)
+robot states, human states and nominal commands, a seeded sweep that reaches every mode, and
+one named test per failure the filter must catch.
 """
 
 from __future__ import annotations
@@ -398,6 +399,21 @@ def _stop_speed(d: np.ndarray, a: float, T: float) -> np.ndarray:
     return np.where(d <= 0.0, 0.0, v)
 
 
+def _within_joint_limits(filt, s, q, qd, qdd) -> None:
+    """alpha, beta and the position limits with braking distance, on their own."""
+    dt = s.qp_dt
+    tol = CONTRACT_TOL
+    assert np.all(np.abs(qdd) <= s.alpha + tol)
+    v = qd + qdd * dt
+    assert np.all(np.abs(v) <= filt.beta + tol * dt + 1e-12), (v, filt.beta)
+    a = s.alpha
+    up_ok = (v <= _stop_speed(filt.robot.q_upper - q, a, dt) + tol * dt + 1e-12) | (qdd <= -a + tol)
+    down_ok = (-v <= _stop_speed(q - filt.robot.q_lower, a, dt) + tol * dt + 1e-12) | (
+        qdd >= a - tol
+    )
+    assert np.all(up_ok) and np.all(down_ok), (q, qd, qdd)
+
+
 def check_contract(cell: Cell, c: Case, cmd: Command, counts_before: tuple[int, ...]) -> None:
     """Every clause of the command contract for the command ``cmd`` of the case ``c``."""
     filt, s = cell.filter, cell.settings
@@ -433,7 +449,6 @@ def check_contract(cell: Cell, c: Case, cmd: Command, counts_before: tuple[int, 
         assert cmd.reason == "" and cmd.solution is not None and cmd.solution.ok
         p = cmd.problem
         assert isinstance(p, QPProblem)
-        dt = s.qp_dt
         tol = CONTRACT_TOL
         # the bounds and every barrier row of the problem
         assert np.all(p.lb - tol <= qdd) and np.all(qdd <= p.ub + tol), (p.lb, qdd, p.ub)
@@ -445,18 +460,18 @@ def check_contract(cell: Cell, c: Case, cmd: Command, counts_before: tuple[int, 
         if n_rows:
             np.testing.assert_array_equal(p.A, np.vstack([r.A for r in cmd.rows if r.n]))
             np.testing.assert_array_equal(p.upper, np.concatenate([r.upper for r in cmd.rows]))
-        # and, on their own, alpha, beta and the position limits with braking distance
-        assert np.all(np.abs(qdd) <= s.alpha + tol)
-        v = qd + qdd * dt
-        assert np.all(np.abs(v) <= filt.beta + tol * dt + 1e-12), (v, filt.beta)
-        a = s.alpha
-        up_ok = (v <= _stop_speed(filt.robot.q_upper - q, a, dt) + tol * dt + 1e-12) | (
-            qdd <= -a + tol
-        )
-        down_ok = (-v <= _stop_speed(q - filt.robot.q_lower, a, dt) + tol * dt + 1e-12) | (
-            qdd >= a - tol
-        )
-        assert np.all(up_ok) and np.all(down_ok), (q, qd, qdd)
+        _within_joint_limits(filt, s, q, qd, qdd)
+    elif cmd.mode == "fallback" and cmd.reason.endswith(": graded"):
+        # the graded solution (derivations 2d): its own QP met, every joint limit met
+        assert cmd.solution is not None and cmd.solution.ok
+        p = cmd.problem
+        assert isinstance(p, QPProblem) and p.n == NV + p.m
+        x = cmd.solution.x
+        np.testing.assert_array_equal(x[:NV], qdd)
+        tol = CONTRACT_TOL
+        assert np.all(p.lb - tol <= x) and np.all(x <= p.ub + tol)
+        assert np.all(p.A @ x <= p.upper + tol)
+        _within_joint_limits(filt, s, q, qd, qdd)
     else:
         assert cmd.reason
         # never faster: against the velocity, at most stopping it within one period

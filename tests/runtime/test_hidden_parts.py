@@ -366,7 +366,15 @@ def test_a_hidden_wrist_next_to_the_tool_makes_the_robot_fall_back(
     # the fallback's reason says why (a row violated, or QP infeasible) and names the hidden
     # joints the bound stands for
     assert "hidden body parts bounded by the skeleton: r_wrist, r_hand" in cmd.reason
-    np.testing.assert_array_equal(cmd.qdd, 0.0)  # at rest, the fallback does not move it
+    if barrier == "paper":
+        np.testing.assert_array_equal(cmd.qdd, 0.0)  # at rest, the paper's fallback holds it
+    else:
+        # the graded fallback moves the tool away: every barrier row less violated than at rest
+        assert cmd.reason.endswith(": graded")
+        r = cmd.rows[0]
+        gap_now, gap_cmd = -r.upper, r.A @ cmd.qdd - r.upper
+        worst = int(np.argmin(r.h))
+        assert gap_cmd[worst] < gap_now[worst] - 1e-3
 
 
 def test_a_float32_bounded_state_keeps_its_inflation_in_the_filter(

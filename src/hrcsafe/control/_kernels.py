@@ -17,7 +17,7 @@ from typing import NamedTuple
 from numba import boolean, float64, int64, types, void
 
 from hrcsafe._jit import helper, kernel
-from hrcsafe.geometry._kernels import closest_on_segment, closest_points
+from hrcsafe.geometry._kernels import ZERO_LENGTH_SQ, closest_on_segment, closest_points
 
 _R1 = types.Array(float64, 1, "A", readonly=True)
 _R2 = types.Array(float64, 2, "A", readonly=True)
@@ -41,17 +41,31 @@ class BarrierParams(NamedTuple):
     """Settings of the barrier kernel: :math:`D_s` [m], and the formulation's own (the paper's
     barrier, eqs. 10-13: :math:`\\gamma` [1/s], :math:`a_E` [-], :math:`b_E` [s^2/m^2]; the
     exponential barrier :math:`\\ddot h + k_1\\dot h + k_0 h \\ge 0`: :math:`k_0` [1/s^2],
-    :math:`k_1` [1/s])."""
+    :math:`k_1` [1/s]); ``horizon`` [s]: a closest point at an axis end that starts sliding
+    within it counts as sliding (the optimizer period: :func:`_slides`); the separation rows'
+    (:func:`_separation_row`) ``human_speed`` [m/s], ``reaction_time`` [s], ``deceleration``
+    [m/s^2] (a cap), ``step`` [s] and ``joint_deceleration`` [rad/s^2] (the share of the joint
+    acceleration bound the rows may ask for)."""
 
     ds: float
-    gamma: float
-    a_e: float
-    b_e: float
-    k0: float
-    k1: float
+    gamma: float = math.nan
+    a_e: float = math.nan
+    b_e: float = math.nan
+    k0: float = math.nan
+    k1: float = math.nan
+    horizon: float = 0.0
+    human_speed: float = math.nan
+    reaction_time: float = math.nan
+    deceleration: float = math.nan
+    step: float = math.nan
+    joint_deceleration: float = math.nan
 
 
-_PARAMS = types.NamedUniTuple(float64, 6, BarrierParams)
+_PARAMS = types.NamedUniTuple(float64, 12, BarrierParams)
+
+#: The barrier kernel's formulations: the exponential barrier, the paper's (eqs. 10-13), the
+#: separation (approach-speed) rows.
+FORM_EXPONENTIAL, FORM_PAPER, FORM_SEPARATION = 0, 1, 2
 
 
 class HumanLimits(NamedTuple):
@@ -157,7 +171,9 @@ def _closest_human_capsule(
     :func:`numpy.argmin`), with the control point on the link's axis (its midpoint, or with
     ``closest`` the point of the axis closest to the human axis) and the human axis point.
 
-    Returns ``(j, xc, xh, finite)``; ``j = -1`` when no human capsule is valid.
+    Returns ``(j, xc, xh, finite, s, u)`` with ``s``, ``u`` the parameters of ``xc`` on the
+    link's axis and of ``xh`` on the human axis (``s = 0.5`` for the midpoint); ``j = -1`` when no
+    human capsule is valid.
     """
     p0x, p0y, p0z = capsule_a[i, 0], capsule_a[i, 1], capsule_a[i, 2]
     d1x, d1y, d1z = capsule_b[i, 0] - p0x, capsule_b[i, 1] - p0y, capsule_b[i, 2] - p0z
@@ -171,6 +187,7 @@ def _closest_human_capsule(
     jbest = -1
     xc = (0.0, 0.0, 0.0)
     xh = (0.0, 0.0, 0.0)
+    sbest, ubest = 0.5, 0.0
     for j in range(proximal.shape[0]):
         ja, jb = proximal[j], distal[j]
         if not (joint_valid[ja] and joint_valid[jb]):
@@ -180,13 +197,13 @@ def _closest_human_capsule(
         d2y = positions[jb, 1] - q0y
         d2z = positions[jb, 2] - q0z
         if closest:
-            _, _, cx, cy, cz, hx, hy, hz = closest_points(
+            s, u, cx, cy, cz, hx, hy, hz = closest_points(
                 p0x, p0y, p0z, d1x, d1y, d1z, q0x, q0y, q0z, d2x, d2y, d2z
             )
         else:
             # the point of the human axis closest to the link's midpoint
-            _, hx, hy, hz = closest_on_segment(mx, my, mz, q0x, q0y, q0z, d2x, d2y, d2z)
-            cx, cy, cz = mx, my, mz
+            u, hx, hy, hz = closest_on_segment(mx, my, mz, q0x, q0y, q0z, d2x, d2y, d2z)
+            s, cx, cy, cz = 0.5, mx, my, mz
         ex, ey, ez = cx - hx, cy - hy, cz - hz
         axis = math.sqrt(ex * ex + ey * ey + ez * ez)
         if closest:
@@ -194,13 +211,14 @@ def _closest_human_capsule(
         else:
             d = axis - robot_radius[i] - human_radius[j]
         if not math.isfinite(d):
-            return -1, xc, xh, False
+            return -1, xc, xh, False, sbest, ubest
         if d < best or jbest < 0:
             best = d
             jbest = j
             xc = (cx, cy, cz)
             xh = (hx, hy, hz)
-    return jbest, xc, xh, True
+            sbest, ubest = s, u
+    return jbest, xc, xh, True, sbest, ubest
 
 
 @helper
@@ -281,6 +299,72 @@ def _distance_terms(p, xh, vc, vh, ah, drift, radius_sum, ds):
     return h, hd, curv, acc_n, drift_n, (nx, ny, nz)
 
 
+#: Relative size of the Gram determinant :math:`|d_1|^2|d_2|^2 - (d_1^T d_2)^2` below which two
+#: axes count as parallel (their closest pairs form a segment; see :func:`_sliding_correction`).
+PARALLEL_AXES = 1e-9
+
+
+@helper
+def _slides(x, g, w, horizon):
+    """Whether the closest point at parameter ``x`` of its axis slides along it within
+    ``horizon`` [s]: inside the axis, or at an end whose half-gradient ``g`` of the squared
+    distance, changing at the rate ``w``, reaches the sign that lets it in (``g + w T <= 0``
+    at ``x = 0``, ``>= 0`` at ``x = 1``)."""
+    if 0.0 < x < 1.0:
+        return True
+    if x <= 0.0:
+        return g + w * horizon <= 0.0
+    return g + w * horizon >= 0.0
+
+
+@helper
+def _sliding_correction(p, xh, a0, a1, b0, b1, rd, wl, wh, s, u, point_slides, horizon):
+    r"""What the closest points' sliding takes off the fixed-pair :math:`\ddot d` (derivations,
+    section 2b): :math:`c = \hat w_F^T M_{FF}^{-1}\hat w_F/\|r\|` over the free parameters
+    ``F`` (those that slide, :func:`_slides`), with :math:`d_1 = a_1 - a_0` (robot axis, turning
+    at ``wl``), :math:`d_2 = b_1 - b_0` (human axis, turning at ``wh``), :math:`r = p - x_h`,
+    :math:`\dot r` = ``rd``, :math:`M = [[d_1^Td_1, -d_1^Td_2], [-d_1^Td_2, d_2^Td_2]]`,
+    :math:`\hat w = (\dot r^Td_1 + r^T\dot d_1,\; -(\dot r^Td_2 + r^T\dot d_2))`.  The robot's
+    parameter is free only with ``point_slides`` (closest-point control point).  For parallel
+    axes (:data:`PARALLEL_AXES`) the larger of the two one-parameter corrections.  Returns
+    :math:`c \ge 0` [m/s^2]."""
+    rx, ry, rz = p[0] - xh[0], p[1] - xh[1], p[2] - xh[2]
+    dist = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if dist < MIN_POINT_DISTANCE:
+        dist = MIN_POINT_DISTANCE
+    d1x, d1y, d1z = a1[0] - a0[0], a1[1] - a0[1], a1[2] - a0[2]
+    d2x, d2y, d2z = b1[0] - b0[0], b1[1] - b0[1], b1[2] - b0[2]
+    # the axes' rates: rigid rotation with the link's and the bone's angular velocity
+    e1x, e1y, e1z = wl[1] * d1z - wl[2] * d1y, wl[2] * d1x - wl[0] * d1z, wl[0] * d1y - wl[1] * d1x
+    e2x, e2y, e2z = wh[1] * d2z - wh[2] * d2y, wh[2] * d2x - wh[0] * d2z, wh[0] * d2y - wh[1] * d2x
+    m11 = d1x * d1x + d1y * d1y + d1z * d1z
+    m22 = d2x * d2x + d2y * d2y + d2z * d2z
+    m12 = -(d1x * d2x + d1y * d2y + d1z * d2z)
+    w1 = rd[0] * d1x + rd[1] * d1y + rd[2] * d1z + rx * e1x + ry * e1y + rz * e1z
+    w2 = -(rd[0] * d2x + rd[1] * d2y + rd[2] * d2z + rx * e2x + ry * e2y + rz * e2z)
+    g1 = rx * d1x + ry * d1y + rz * d1z
+    g2 = -(rx * d2x + ry * d2y + rz * d2z)
+    ok1 = point_slides and m11 > ZERO_LENGTH_SQ
+    ok2 = m22 > ZERO_LENGTH_SQ
+    # the half-gradient's rate at an end: its own w, plus the other point's sliding
+    rate1 = w1 - m12 * w2 / m22 if ok2 and 0.0 < u < 1.0 else w1
+    rate2 = w2 - m12 * w1 / m11 if ok1 and 0.0 < s < 1.0 else w2
+    free1 = ok1 and _slides(s, g1, rate1, horizon)
+    free2 = ok2 and _slides(u, g2, rate2, horizon)
+    c = 0.0
+    if free1 and free2:
+        det = m11 * m22 - m12 * m12
+        if det > PARALLEL_AXES * m11 * m22:
+            c = (m22 * w1 * w1 - 2.0 * m12 * w1 * w2 + m11 * w2 * w2) / det
+        else:
+            c = max(w1 * w1 / m11, w2 * w2 / m22)
+    elif free1:
+        c = w1 * w1 / m11
+    elif free2:
+        c = w2 * w2 / m22
+    return c / dist
+
+
 @helper
 def _paper_row(h, hd, curv, acc_n, drift_n, n, params):
     """Eqs. 10-13 and 17: the row :math:`a_{Bi} J_p \\ddot q \\le \\gamma/B_i - b_{Bi} - a_{Bi}
@@ -312,13 +396,39 @@ def _exponential_row(h, hd, curv, acc_n, drift_n, n, params):
     return -1.0, drift_n + e, math.nan, False
 
 
+@helper
+def _separation_row(h, vc_n, vh_n, drift_n, reach, params):
+    r"""The separation row (derivations, section 2c): the robot's approach speed toward the
+    person after one step, :math:`u' = u - \Delta t\, n^T(J_p\ddot q + \dot J_p\dot q)` with
+    :math:`u = -n^T\dot x_c`, at most what it can still shed before the gap closes with the
+    person approaching at :math:`v = \max(v_H, n^T\dot x_h)`:
+
+    .. math:: u' \le u_{max}(g) = \sqrt{v^2 + 2 a g} - v \;(g > 0), \quad 0 \;(g \le 0),
+              \qquad g = h - v\,(T_r + \Delta t) - \Delta t\max(u, 0)
+
+    with :math:`a = \min(a_{cap}, \ddot q_{share}\|n^TJ_p\|_1)`, the deceleration of the
+    approach the joints can give with ``joint_deceleration`` each (``reach`` =
+    :math:`\|n^TJ_p\|_1` [m/rad]), at most ``deceleration``.  Returns ``(gain, upper, u_max,
+    violated)``: the row :math:`-\Delta t\, n^TJ_p\ddot q \le u_{max} - u + \Delta t\,
+    n^T\dot J_p\dot q`.
+    """
+    u = -vc_n
+    v = max(params.human_speed, vh_n)
+    dt = params.step
+    a = min(params.deceleration, params.joint_deceleration * reach)
+    g = h - v * (params.reaction_time + dt) - dt * max(u, 0.0)
+    u_max = math.sqrt(v * v + 2.0 * a * g) - v if g > 0.0 else 0.0
+    return -dt, u_max - u + dt * drift_n, u_max, False
+
+
 _ROWS_SIGNATURE = int64(
     # robot: capsules, barrier links, radii, link motion, link Jacobians, joint velocity
     _R2, _R2, _RI1, _R1, _R2, _R2, _R2, _R2, _R3, _R1,
     # human: joint motion, validity, capsule joints and radii
     _R2, _R2, _R2, _R2, _R2, _RB1, _RI1, _RI1, _R1,
-    # settings: closest axis point (else the midpoint), paper barrier (else exponential)
-    boolean, boolean, _PARAMS,
+    # settings: closest axis point (else the midpoint), the formulation (FORM_*), sliding
+    # closest points (else the fixed pair)
+    boolean, int64, boolean, _PARAMS,
     # outputs: A, upper, h, hd, B, human capsule, control point, human point, violated
     _F2, _F1, _F1, _F1, _F1, _I1, _F2, _F2, _B1,
 )  # fmt: skip
@@ -328,12 +438,13 @@ _ROWS_SIGNATURE = int64(
 def barrier_rows_kernel(
     capsule_a, capsule_b, links, robot_radius, link_origin, link_omega, link_drift_origin,
     link_drift_alpha, link_jacobian, qd, positions, velocities, accelerations, omega, alpha,
-    joint_valid, proximal, distal, human_radius, closest, paper, params,
+    joint_valid, proximal, distal, human_radius, closest, formulation, sliding, params,
     A, upper, h_out, hd_out, barrier, human_capsule, control_point, human_point, violated,
 ):  # fmt: skip
     """One barrier row per barrier link (:class:`hrcsafe.control.barriers.CapsuleBarrier`):
-    eq. 8, eq. 22, eq. 7, eq. 9, then the paper's barrier (eqs. 10-13, 17) or the exponential
-    one.
+    eq. 8, eq. 22, eq. 7, eq. 9 (with ``sliding`` the closest points' sliding taken off the
+    curvature: :func:`_sliding_correction`), then the row of the ``formulation``: the paper's
+    barrier (eqs. 10-13, 17), the exponential one, or the separation row.
 
     Returns the number of violated rows (>= 0), :data:`ROWS_NO_HUMAN` (no valid human capsule:
     nothing written) or :data:`ROWS_NON_FINITE` (a robot or valid human coordinate is not
@@ -349,7 +460,7 @@ def barrier_rows_kernel(
     n_violated = 0
     for k in range(links.shape[0]):
         i = links[k]
-        j, p, xh, finite = _closest_human_capsule(
+        j, p, xh, finite, s, u = _closest_human_capsule(
             capsule_a, capsule_b, i, robot_radius, positions, joint_valid, proximal, distal,
             human_radius, closest,
         )  # fmt: skip
@@ -364,8 +475,24 @@ def barrier_rows_kernel(
         h, hd, curv, acc_n, drift_n, n = _distance_terms(
             p, xh, vc, vh, ah, drift, robot_radius[i] + human_radius[j], params.ds
         )
-        if paper:
+        if sliding:
+            # the true distance's curvature: the closest points slide (derivations, 2b)
+            ja, jb = proximal[j], distal[j]
+            curv -= _sliding_correction(
+                p, xh, capsule_a[i], capsule_b[i], positions[ja], positions[jb],
+                (vc[0] - vh[0], vc[1] - vh[1], vc[2] - vh[2]), link_omega[i], omega[jb], s, u,
+                closest, params.horizon,
+            )  # fmt: skip
+        if formulation == FORM_PAPER:
             gain, up, B, bad = _paper_row(h, hd, curv, acc_n, drift_n, n, params)
+        elif formulation == FORM_SEPARATION:
+            vc_n = n[0] * vc[0] + n[1] * vc[1] + n[2] * vc[2]
+            vh_n = n[0] * vh[0] + n[1] * vh[1] + n[2] * vh[2]
+            reach = 0.0
+            for c in range(qd.shape[0]):
+                jx, jy, jz = _jacobian_column(link_jacobian, i, c, p)
+                reach += abs(n[0] * jx + n[1] * jy + n[2] * jz)
+            gain, up, B, bad = _separation_row(h, vc_n, vh_n, drift_n, reach, params)
         else:
             gain, up, B, bad = _exponential_row(h, hd, curv, acc_n, drift_n, n, params)
         # eqs. 15-16: the row's coefficients gain n^T J_p (zero for joints that do not move it)

@@ -21,7 +21,12 @@ stacks the rows of every barrier it is given:
     :math:`B_i = -\\ln\\frac{h}{1+h} + a_E\\frac{b_E \\dot h^2}{1 + b_E\\dot h^2}` (eq. 10) and
     :math:`a_{Bi}\\,\\ddot x_{c,i} \\le \\gamma / B_i - b_{Bi}` (eqs. 11-13).
 :class:`ExponentialBarrier`
-    :math:`\\ddot h + k_1\\dot h + k_0 h \\ge 0`: an exponential (higher-order) barrier.
+    :math:`\\ddot h + k_1\\dot h + k_0 h \\ge 0`: an exponential (higher-order) barrier, on
+    the true capsule distance (its closest points slide).
+:class:`SeparationBarrier`
+    the approach speed of each link toward its closest body part, bounded by what the arm can
+    shed before a person approaching at up to 2 m/s closes the gap (ISO/TS 15066's protective
+    separation distance per link and body part, inside the QP).
 
 Any object with a ``rows(kin, human)`` method returning :class:`BarrierRows` (rows
 :math:`A\\ddot q \\le u`: pink's and mink's :math:`G x \\le h`) is a barrier
@@ -68,7 +73,8 @@ class BarrierRows(NamedTuple):
     h, hd : FloatArray, shape (n,)
         Eq. 9 and its rate [m, m/s].
     barrier : FloatArray, shape (n,)
-        :math:`B_i` of eq. 10 (paper barrier; ``nan`` for the exponential one).
+        :math:`B_i` of eq. 10 (paper barrier), the largest approach speed :math:`u_{max}`
+        [m/s] (separation rows; ``nan`` for the exponential barrier).
     human_capsule : IntArray, shape (n,)
         Index of the closest human capsule (eq. 8).
     control_point, human_point : FloatArray, shape (n, 3)
@@ -81,7 +87,7 @@ class BarrierRows(NamedTuple):
     ds : float
         :math:`D_s` [m] of these rows.
     names : tuple of str
-        A name per row (``"barrier:wrist_2"``).
+        A name per row (``"barrier:wrist_2"``, ``"separation:wrist_2"``).
     """
 
     links: IntArray
@@ -134,15 +140,32 @@ class CapsuleBarrier:
         Safety margin :math:`D_s` [m] of eq. 9.
     control_point : {"midpoint", "closest"}
         The link's midpoint (paper, eq. 8) or the point of its axis closest to the human.
+    sliding : bool
+        Differentiate the true distance, whose closest points slide along the axes as the
+        bodies move (``docs/derivations.md`` section 2b), or hold the pair fixed on its
+        bodies (the paper's eq. 14 with eq. 22).
+    horizon : float
+        With ``sliding``, a closest point at the end of an axis that starts sliding within
+        ``horizon`` [s] counts as sliding (the optimizer period); ``>= 0``.
     """
 
     name = "capsules"
 
     def __init__(
-        self, robot: RobotModel, skeleton: Skeleton, ds: float, control_point: str = "closest"
+        self,
+        robot: RobotModel,
+        skeleton: Skeleton,
+        ds: float,
+        control_point: str = "closest",
+        sliding: bool = True,
+        horizon: float = 0.002,
     ) -> None:
         if control_point not in ("midpoint", "closest"):
             raise ValueError(f"control_point must be 'midpoint' or 'closest', not {control_point}")
+        if not (np.isfinite(horizon) and horizon >= 0.0):
+            raise ValueError(f"horizon must be a finite time >= 0 [s], not {horizon}")
+        self.sliding = bool(sliding)
+        self.horizon = float(horizon)
         self.robot = robot
         self.skeleton = skeleton
         self.ds = float(ds)
@@ -155,8 +178,8 @@ class CapsuleBarrier:
         # capsule tables of 1, 2, ... stacked people: (proximal, distal, radius)
         self._people: dict[int, tuple[IntArray, IntArray, FloatArray]] = {}
 
-    #: the formulation (set by the subclasses): the paper's barrier, or the exponential one
-    paper: bool
+    #: the formulation (set by the subclasses): ``_kernels.FORM_*``
+    formulation: int
     params: _kernels.BarrierParams
 
     def capsule_tables(self, n_joints: int) -> tuple[IntArray, IntArray, FloatArray]:
@@ -230,7 +253,8 @@ class CapsuleBarrier:
             dist,
             r_human,
             self._closest,
-            self.paper,
+            self.formulation,
+            self.sliding,
             self.params,
             A,
             upper,
@@ -259,8 +283,8 @@ class PaperBarrier(CapsuleBarrier):
 
     Parameters
     ----------
-    robot, skeleton, ds, control_point
-        As :class:`CapsuleBarrier`.
+    robot, skeleton, ds, control_point, sliding, horizon
+        As :class:`CapsuleBarrier` (``sliding`` off by default: the paper holds the pair fixed).
     gamma : float
         Growth rate of eq. 11 [1/s].
     a_e, b_e : float
@@ -278,12 +302,13 @@ class PaperBarrier(CapsuleBarrier):
         a_e: float,
         b_e: float,
         control_point: str = "midpoint",
+        sliding: bool = False,
+        horizon: float = 0.002,
     ) -> None:
-        super().__init__(robot, skeleton, ds, control_point)
-        self.paper = True
-        nan = float("nan")
+        super().__init__(robot, skeleton, ds, control_point, sliding, horizon)
+        self.formulation = _kernels.FORM_PAPER
         self.params = _kernels.BarrierParams(
-            self.ds, float(gamma), float(a_e), float(b_e), nan, nan
+            self.ds, gamma=float(gamma), a_e=float(a_e), b_e=float(b_e), horizon=self.horizon
         )
 
 
@@ -292,7 +317,7 @@ class ExponentialBarrier(CapsuleBarrier):
 
     Parameters
     ----------
-    robot, skeleton, ds, control_point
+    robot, skeleton, ds, control_point, sliding, horizon
         As :class:`CapsuleBarrier`.
     k0, k1 : float
         Gains [1/s^2, 1/s].
@@ -308,11 +333,117 @@ class ExponentialBarrier(CapsuleBarrier):
         k0: float,
         k1: float,
         control_point: str = "closest",
+        sliding: bool = True,
+        horizon: float = 0.002,
     ) -> None:
-        super().__init__(robot, skeleton, ds, control_point)
-        self.paper = False
-        nan = float("nan")
-        self.params = _kernels.BarrierParams(self.ds, nan, nan, nan, float(k0), float(k1))
+        super().__init__(robot, skeleton, ds, control_point, sliding, horizon)
+        self.formulation = _kernels.FORM_EXPONENTIAL
+        self.params = _kernels.BarrierParams(
+            self.ds, k0=float(k0), k1=float(k1), horizon=self.horizon
+        )
+
+
+class SeparationBarrier(CapsuleBarrier):
+    r"""Speed and separation inside the barrier (``docs/derivations.md`` section 2c): one row
+    per link that keeps the link's approach speed toward its closest body part within what the
+    arm can shed before the gap closes, with the person approaching at up to ``human_speed``.
+
+    The row is ISO/TS 15066's protective separation distance per link and body part, in the
+    QP: after one optimizer step the approach speed :math:`u'` of the link's closest point must
+    satisfy :math:`u'T_r + u'^2/(2a) + v u'/a \le g`, solved for :math:`u'`, with the gap
+    :math:`g = d - D_s - v(T_r + \Delta t) - \Delta t\,u` and :math:`v` the larger of the
+    bound and the body part's measured approach speed.  At :math:`g \le 0` the link may not
+    approach at all: a person who reaches the robot finds it still or moving away.
+
+    Parameters
+    ----------
+    robot, skeleton, ds, control_point, sliding, horizon
+        As :class:`CapsuleBarrier`.
+    human_speed : float
+        Approach speed bound :math:`v_H` of any body part [m/s] (ISO 13855: 2.0).
+    reaction_time : float
+        :math:`T_r` [s]: how old the tracked position may be plus the command's delay (the
+        person moves at :math:`v_H` meanwhile).
+    deceleration : float
+        Largest deceleration of a link's approach the rows rely on [m/s^2].
+    step : float
+        :math:`\Delta t` [s]: the optimizer period.
+    joint_deceleration : float
+        The joint deceleration [rad/s^2] the rows may ask of every joint: a link's approach
+        decelerates at :math:`a = \min(\text{deceleration}, \text{joint_deceleration}\,
+        \|n^TJ_p\|_1)`, what the joints can give along the normal.
+    """
+
+    name = "separation"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        skeleton: Skeleton,
+        ds: float,
+        human_speed: float,
+        reaction_time: float,
+        deceleration: float,
+        step: float,
+        joint_deceleration: float,
+        control_point: str = "closest",
+        sliding: bool = True,
+        horizon: float = 0.002,
+    ) -> None:
+        for name, value, lo in (
+            ("human_speed", human_speed, 0.0),
+            ("reaction_time", reaction_time, 0.0),
+            ("step", step, 0.0),
+            ("joint_deceleration", joint_deceleration, 0.0),
+        ):
+            if not (np.isfinite(value) and value >= lo):
+                raise ValueError(f"{name} must be a finite number >= {lo}, not {value}")
+        if not (np.isfinite(deceleration) and deceleration > 0.0):
+            raise ValueError(
+                f"deceleration must be a finite number > 0 [m/s^2], not {deceleration}"
+            )
+        super().__init__(robot, skeleton, ds, control_point, sliding, horizon)
+        self.formulation = _kernels.FORM_SEPARATION
+        self.row_names = tuple(f"separation:{robot.capsules.names[i]}" for i in self.links)
+        self.params = _kernels.BarrierParams(
+            self.ds,
+            horizon=self.horizon,
+            human_speed=float(human_speed),
+            reaction_time=float(reaction_time),
+            deceleration=float(deceleration),
+            step=float(step),
+            joint_deceleration=float(joint_deceleration),
+        )
+
+
+#: Share of the joint acceleration bound the separation rows may ask for (the rest is left to
+#: the other rows and the task).
+SEPARATION_JOINT_SHARE = 0.5
+
+
+def barriers_from_settings(
+    robot: RobotModel, skeleton: Skeleton, settings: ControllerSettings
+) -> list[CapsuleBarrier]:
+    """The barriers a :class:`~hrcsafe.settings.ControllerSettings` names: the barrier of
+    :func:`barrier_from_settings`, and with ``separation`` the :class:`SeparationBarrier`."""
+    out: list[CapsuleBarrier] = [barrier_from_settings(robot, skeleton, settings)]
+    if settings.separation:
+        s = settings
+        out.append(
+            SeparationBarrier(
+                robot,
+                skeleton,
+                s.ds,
+                s.human_speed,
+                s.reaction_time,
+                s.approach_deceleration,
+                s.qp_dt,
+                SEPARATION_JOINT_SHARE * s.alpha,
+                s.control_point,
+                horizon=s.qp_dt,
+            )
+        )
+    return out
 
 
 def barrier_from_settings(

@@ -143,3 +143,57 @@ def assemble(
     else:
         A, upper, names = np.zeros((0, n)), np.zeros(0), ()
     return QPProblem(H, f, lb, ub, A, upper, names)
+
+
+#: Weight of the graded QP's pull toward braking, against its slack weights (derivations 2d).
+GRADED_BRAKE_WEIGHT = 1.0
+#: Scale and distance floor [m] of the graded QP's slack weights.
+GRADED_ROW_WEIGHT, GRADED_DISTANCE_FLOOR = 1e2, 0.02
+#: Rows whose coefficients are below this fraction of the largest row's are left out of the
+#: graded QP (no joint acceleration moves them: a link the joints barely move).
+GRADED_MIN_ROW_NORM = 1e-6
+
+
+def graded_problem(problem: QPProblem, h: FloatArray, brake_qdd: FloatArray) -> QPProblem:
+    r"""The QP that grades an infeasible problem (``docs/derivations.md`` section 2d).
+
+    Every row, normalised (:math:`\hat A_k = A_k/\|A_k\|`, so that its slack is in the units
+    of :math:`\ddot q`), gets a slack :math:`s_k \ge 0` whose cost grows as its link comes
+    closer, and the joint accelerations are pulled toward braking:
+
+    .. math::
+       \min_{\ddot q, s}\; \tfrac{w_b}{2}\|\ddot q - \ddot q_{brake}\|^2
+       + \tfrac12\sum_k \frac{W}{(\max(h_k, 0) + \epsilon)^2} s_k^2
+       \quad\text{s.t.}\quad \hat A\ddot q - s \le \hat u,\; s \ge 0,\; lb \le \ddot q \le ub
+
+    with :data:`GRADED_BRAKE_WEIGHT`, :data:`GRADED_ROW_WEIGHT` and
+    :data:`GRADED_DISTANCE_FLOOR`; rows no joint moves (:data:`GRADED_MIN_ROW_NORM`) are left
+    out.  The rows are met where the bounds allow; where they cannot all be, the violation is
+    spent on the links farthest away first, and what freedom is left brakes.  Variables
+    ``x = (qdd, s)``; ``row_names`` are the rows kept.
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The infeasible problem (its cost is dropped).
+    h : FloatArray, shape (m,)
+        Each row's barrier distance :math:`h_k` [m] (the danger order).
+    brake_qdd : FloatArray, shape (n,)
+        The braking acceleration the remaining freedom is pulled to [rad/s^2].
+    """
+    n = problem.n
+    norms = np.sqrt(np.einsum("ij,ij->i", problem.A, problem.A))
+    keep = norms > GRADED_MIN_ROW_NORM * max(float(norms.max(initial=0.0)), 1e-300)
+    A_hat = problem.A[keep] / norms[keep, None]
+    u_hat = problem.upper[keep] / norms[keep]
+    m = int(A_hat.shape[0])
+    w = GRADED_ROW_WEIGHT / (np.maximum(h[keep], 0.0) + GRADED_DISTANCE_FLOOR) ** 2
+    H = np.zeros((n + m, n + m))
+    H[:n, :n] = GRADED_BRAKE_WEIGHT * np.eye(n)
+    H[n:, n:] = np.diag(w)
+    f = np.concatenate([-GRADED_BRAKE_WEIGHT * brake_qdd, np.zeros(m)])
+    A = np.hstack([A_hat, -np.eye(m)])
+    lb = np.concatenate([problem.lb, np.zeros(m)])
+    ub = np.concatenate([problem.ub, np.full(m, 1e30)])  # DAQP: 1e30 is unbounded
+    names = tuple(nm for nm, k in zip(problem.row_names, keep, strict=True) if k)
+    return QPProblem(H, f, lb, ub, A, u_hat, names)

@@ -42,7 +42,11 @@ from hrcsafe.human.skeleton import Skeleton, default_skeleton
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-__all__ = ["BoneReference", "bone_lengths", "correct_bones"]
+__all__ = ["BoneLengthTracker", "BoneReference", "bone_lengths", "correct_bones"]
+
+#: Shortest bone [m] a measurement may give to count (a joint folded onto its parent is not a
+#: measurement of a length).
+MIN_BONE_M = 0.02
 
 
 def bone_lengths(positions: ArrayLike, skeleton: Skeleton | None = None) -> FloatArray:
@@ -135,6 +139,99 @@ class BoneReference:
         measured = child & (counts > 0)
         ref[measured] = np.nanmedian(lengths[:, measured], axis=0)
         return BoneReference(ref, sk)
+
+
+class BoneLengthTracker:
+    r"""Reference bone lengths kept up to date while the person is tracked.
+
+    One set-up frame (or a few frames of one pose) can measure a bone badly: a camera that
+    sees an elbow 15 cm off in those frames would make Skeleton Bones pull the arm 15 cm off
+    for the whole run.  The tracker keeps, per bone, the last ``window`` lengths measured while
+    both of its joints were *confident* (updated by a camera within ``max_age_s``) and within
+    :math:`[	ext{MIN\_BONE\_M}, 	ext{max bone}]` of the skeleton, and uses their median as
+    the reference once it has ``min_samples`` of them; until then the set-up's reference.
+    A sample is taken at most every ``sample_period_s`` (so that the window spans time, not
+    one frame: 100 samples at 0.04 s are the last 4 s of confident tracking), and the medians
+    are taken again at most every ``refresh_s``.
+
+    Parameters
+    ----------
+    initial : BoneReference
+        The set-up's reference (:meth:`BoneReference.from_standing`).
+    window, min_samples : int
+        Samples kept per bone, and samples before the median replaces the set-up's value
+        (1 <= ``min_samples`` <= ``window``).
+    sample_period_s, refresh_s : float
+        Shortest time between two samples, and between two updates of the reference [s]
+        (>= 0).
+    """
+
+    def __init__(
+        self,
+        initial: BoneReference,
+        window: int = 100,
+        min_samples: int = 15,
+        sample_period_s: float = 0.04,
+        refresh_s: float = 0.5,
+    ) -> None:
+        if not (1 <= min_samples <= window and math.isfinite(sample_period_s + refresh_s)):
+            raise ConfigError(
+                "bone tracker", (window, min_samples, sample_period_s),
+                "window >= min_samples >= 1 and a finite sample period >= 0 s",
+            )  # fmt: skip
+        if not (sample_period_s >= 0 and refresh_s >= 0):
+            raise ConfigError(
+                "sample_period_s/refresh_s", (sample_period_s, refresh_s), "finite times >= 0 s"
+            )
+        sk = initial.skeleton
+        self.initial = initial
+        self.reference = initial
+        self.window, self.min_samples = int(window), int(min_samples)
+        self.sample_period_s = float(sample_period_s)
+        self.refresh_s = float(refresh_s)
+        self._refreshed = -math.inf
+        self._parent = np.where(sk.parents >= 0, sk.parents, 0)
+        self._child = sk.parents >= 0
+        self._max = sk.max_bone_lengths()
+        self._buf = np.full((self.window, sk.n_joints), np.nan)
+        self._next = np.zeros(sk.n_joints, dtype=np.int64)
+        self._count = np.zeros(sk.n_joints, dtype=np.int64)
+        self._last_t = -math.inf
+
+    @property
+    def samples(self) -> NDArray[np.int64]:
+        """Confident samples held per bone (at most ``window``)."""
+        return np.minimum(self._count, self.window)
+
+    def update(self, t: float, positions: FloatArray, confident: BoolArray) -> BoneReference:
+        """Take the tracked skeleton at time ``t`` [s] (``(J, 3)`` [m]) and which joints are
+        confident (``(J,)``); returns the current reference."""
+        if t - self._last_t < self.sample_period_s - 1e-9:  # (a rounding of t is not early)
+            return self.reference
+        self._last_t = t
+        par = self._parent
+        ok = self._child & confident & confident[par]
+        if not ok.any():
+            return self.reference
+        L = np.linalg.norm(positions - positions[par], axis=1)
+        ok &= np.isfinite(L) & (L >= MIN_BONE_M) & (L <= self._max)
+        js = np.flatnonzero(ok)
+        if not js.size:
+            return self.reference
+        self._buf[self._next[js] % self.window, js] = L[js]
+        self._next[js] += 1
+        self._count[js] += 1
+        if t - self._refreshed < self.refresh_s - 1e-9:
+            return self.reference
+        self._refreshed = t
+        n = self.samples
+        ref = self.initial.lengths.copy()
+        ready = n >= self.min_samples
+        for count in np.unique(n[ready]):  # bones sampled together share one call
+            group = ready & (n == count)
+            ref[group] = np.median(self._buf[:count, group], axis=0)
+        self.reference = BoneReference(ref, self.initial.skeleton)
+        return self.reference
 
 
 def correct_bones(

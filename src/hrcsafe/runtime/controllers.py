@@ -1,8 +1,8 @@
 """The controllers a cell can run, by name: the barrier filter and the industry baselines.
 
 ``cbf``
-    The barrier safety filter (:class:`~hrcsafe.runtime.filter.SafetyFilter` with the barrier
-    of the settings).
+    The barrier safety filter (:class:`~hrcsafe.runtime.filter.SafetyFilter` with the barriers
+    of the settings: :func:`~hrcsafe.control.barriers.barriers_from_settings`).
 ``ssm``
     ISO/TS 15066 speed and separation monitoring: the same QP without barrier rows, its speed
     scaled by :class:`~hrcsafe.control.baselines.SpeedSeparationMonitor`.
@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from hrcsafe.control.barriers import barrier_from_settings
+from hrcsafe.control.barriers import barriers_from_settings
 from hrcsafe.control.baselines import (
     SafetyZones,
     SpeedScaling,
@@ -25,6 +25,7 @@ from hrcsafe.control.baselines import (
 from hrcsafe.errors import ConfigError
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.robot.model import RobotModel
+from hrcsafe.runtime.braking_check import BrakingCheck
 from hrcsafe.runtime.filter import SafetyFilter
 from hrcsafe.settings import ControllerSettings
 
@@ -56,8 +57,14 @@ def build_controller(
     """
     if name not in CONTROLLERS:
         raise ConfigError("controller", name, f"one of {', '.join(CONTROLLERS)}")
-    barriers = [barrier_from_settings(robot, skeleton, settings)] if name == "cbf" else []
-    safety = SafetyFilter(robot, settings, barriers, joints_per_person=skeleton.n_joints)
+    barriers = barriers_from_settings(robot, skeleton, settings) if name == "cbf" else []
+    check = None
+    if name == "cbf" and settings.braking_check:
+        s = settings
+        check = BrakingCheck(robot, skeleton, s.human_speed, s.reaction_time, s.max_deceleration)
+    safety = SafetyFilter(
+        robot, settings, barriers, joints_per_person=skeleton.n_joints, braking_check=check
+    )
     if name == "ssm":
         return safety, SpeedSeparationMonitor(robot, skeleton, ssm or SsmSettings(), path_speed)
     if name == "zones":

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.human.bones import BoneReference, correct_bones
+from hrcsafe.human.bones import BoneLengthTracker, BoneReference, correct_bones
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
@@ -48,6 +48,10 @@ from hrcsafe.tracking.stuck import FrozenFrameFilter
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+#: A joint counts as confident for the bone-length tracker when a camera frame captured at most
+#: this long ago [s] updated its position (a 30 Hz camera with 60 ms of latency: 93 ms).
+BONE_SAMPLE_AGE_S = 0.1
 
 
 class Calibration(NamedTuple):
@@ -152,6 +156,7 @@ class HumanStateEstimator:
         self.hidden_parts = HiddenPartBound(
             skeleton, calibration.bones, body, settings.hidden_part_margin_m
         )
+        self.bone_lengths = BoneLengthTracker(calibration.bones)
         self._frozen = FrozenFrameFilter()
         self._last_t = 0.0
         self._invalid_s = 0.0
@@ -200,8 +205,10 @@ class HumanStateEstimator:
         if not est.valid:
             self._invalid_s += dt
             return HumanState.invalid(t, self.skeleton.n_joints, est.reason)
+        fresh = est.joint_valid & self.bank.fresh(t + self.sensor_offset_s, BONE_SAMPLE_AGE_S)
+        reference = self.bone_lengths.update(t, est.positions, fresh)
         pos, n_corr = correct_bones(
-            est.positions, est.joint_valid, self.calibration.bones, self.settings.bones_epsilon_m
+            est.positions, est.joint_valid, reference, self.settings.bones_epsilon_m
         )
         self._bones_corrected += n_corr
         state = HumanState(

@@ -70,11 +70,12 @@ from hrcsafe.control.nominal import (
     NominalCommand,
     NominalPolicy,
 )
-from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost, joint_cost
+from hrcsafe.control.qp import QPProblem, assemble, cartesian_cost, graded_problem, joint_cost
 from hrcsafe.control.solver import QPSolution, QPSolver, make_solver
 from hrcsafe.errors import ConfigError
 from hrcsafe.human.state import HumanState, checked_state
 from hrcsafe.robot.model import RobotKinematics, RobotModel
+from hrcsafe.runtime.braking_check import BrakingCheck
 from hrcsafe.settings import ControllerSettings
 
 FloatArray = NDArray[np.float64]
@@ -163,11 +164,19 @@ class SafetyFilter:
         ``"daqp"`` or ``"qpsolvers:<backend>"``.
     joints_per_person : int
         Joints of one person's skeleton (a human state must have a multiple of it).
+    braking_check : BrakingCheck, optional
+        The second, independent check of every command
+        (:class:`~hrcsafe.runtime.braking_check.BrakingCheck`): a command whose braking
+        trajectory is not clear of where the people can be is replaced by braking now.
 
     Attributes
     ----------
     fallback_steps, brake_steps, stop_steps : int
         Cycles that ended in each mode.
+    graded_steps : int
+        Infeasible QPs answered by the graded solution (``fallback`` mode).
+    braking_check_stops : int
+        Commands the braking check replaced by braking (``brake`` mode).
     errors : int
         Cycles in which an exception was caught (the robot braked).
     contract_violations : int
@@ -185,6 +194,7 @@ class SafetyFilter:
         *,
         solver: str = "daqp",
         joints_per_person: int = 1,
+        braking_check: BrakingCheck | None = None,
     ) -> None:
         if not isinstance(settings, ControllerSettings):
             raise ConfigError("controller", settings, "a ControllerSettings")
@@ -193,6 +203,8 @@ class SafetyFilter:
         self.robot = robot
         self.settings = settings
         self.barriers = tuple(barriers)
+        self.braking_check = braking_check
+        self.braking_check_stops = 0
         self.beta = np.minimum(settings.beta, robot.qd_limit)
         if (self.beta < settings.beta).any():
             log.warning(
@@ -208,6 +220,7 @@ class SafetyFilter:
         self.solver: QPSolver = make_solver(solver)
         self.joints_per_person = joints_per_person
         self.fallback_steps = 0
+        self.graded_steps = 0
         self.brake_steps = 0
         self.stop_steps = 0
         self.errors = 0
@@ -391,6 +404,8 @@ class SafetyFilter:
         try:
             kin = self.robot.kinematics(q, qd)
             cmd = self._cycle(t0, t, kin, human, nominal, speed_scale)
+            if self.braking_check is not None and cmd.mode in ("qp", "fallback"):
+                cmd = self._second_check(t0, t, q, qd, cmd, human)
         except Exception as exc:  # a safety cycle never raises: it brakes
             self.errors += 1
             # the traceback once per run of failing cycles, then at debug level
@@ -435,6 +450,7 @@ class SafetyFilter:
             [(r.A, r.upper, r.names if r.n else ()) for r in rows],
         )
         solution: QPSolution | None
+        infeasible = False
         violated = [r for r in rows if r.n_violated]
         if violated:
             solution = None
@@ -445,7 +461,8 @@ class SafetyFilter:
             )
         else:
             solution = self.solver.solve(problem)
-            if not solution.ok:
+            infeasible = not solution.ok
+            if infeasible:
                 reason = "QP infeasible"
             elif not (
                 solution.max_violation <= CONTRACT_TOL
@@ -462,6 +479,26 @@ class SafetyFilter:
             reason = f"{reason} ({human.reason})"
         if reason or solution is None:
             self.fallback_steps += 1
+            # graded only for an infeasible QP: a solver that broke the contract is not asked
+            # again (the paper's fallback brakes blind)
+            if s.fallback == "graded" and problem.m and infeasible:
+                graded = self._graded(problem, rows, qd)
+                if graded is not None:
+                    gp, gs = graded
+                    self.graded_steps += 1
+                    reason = f"{reason}: graded"
+                    self._note("fallback", t, self.fallback_steps, reason)
+                    return Command(
+                        gs.x[: qd.shape[0]],
+                        "fallback",
+                        reason,
+                        command,
+                        rows,
+                        gp,
+                        gs,
+                        kin,
+                        (time.perf_counter_ns() - t0) / 1e3,
+                    )
             self._note("fallback", t, self.fallback_steps, reason)
             return Command(
                 _never_faster(fallback_acceleration(qd, s), qd, s.period),
@@ -486,6 +523,43 @@ class SafetyFilter:
             kin,
             (time.perf_counter_ns() - t0) / 1e3,
         )
+
+    def _second_check(
+        self, t0: int, t: float, q: FloatArray, qd: FloatArray, cmd: Command, human: HumanState
+    ) -> Command:
+        """``cmd``, or braking now when its braking trajectory is not clear of the people."""
+        checked, _ = self.human_problem(t, human)
+        check = self.braking_check
+        if checked is None or check is None:  # unreachable: the cycle braked for it already
+            return cmd
+        res = check.check(q, qd, cmd.qdd, self.settings.period, checked)
+        if res.ok:
+            return cmd
+        self.braking_check_stops += 1
+        names = self.robot.capsules.names
+        why = (
+            f"braking check: braking after this command would leave "
+            f"{names[res.robot_capsule]} {res.clearance:.3f} m inside where a person can be "
+            f"within {res.stop_time:.3f} s"
+        )
+        return self._brake(t0, t, qd, why, cmd.kinematics, cmd.nominal)
+
+    def _graded(
+        self, problem: QPProblem, rows: tuple[BarrierRows, ...], qd: FloatArray
+    ) -> tuple[QPProblem, QPSolution] | None:
+        """The graded solution of an infeasible problem (:func:`graded_problem`), or ``None``
+        when it has none either or breaks the contract (the paper's fallback then)."""
+        h = np.concatenate([r.h for r in rows]) if len(rows) > 1 else rows[0].h
+        gp = graded_problem(problem, h, brake_acceleration(qd, self.settings))
+        gs = self.solver.solve(gp)
+        n = qd.shape[0]
+        if not (
+            gs.ok
+            and gs.max_violation <= CONTRACT_TOL
+            and bounded(gs.x[:n], self._minus_inf, self._inf) == BOUNDED_OK
+        ):
+            return None
+        return gp, gs
 
     def _brake(
         self,

@@ -295,6 +295,8 @@ def simulate(
     summary["safety_events"] = {
         "filter_errors": safety_filter.errors,
         "contract_violations": safety_filter.contract_violations,
+        "graded_fallback_cycles": safety_filter.graded_steps,
+        "braking_check_stops": safety_filter.braking_check_stops,
         "stop_cycles": safety_filter.stop_steps,
         "overruns": stats.overruns,
         "overrun_stops": stats.overrun_stops,

@@ -355,6 +355,11 @@ class TrackerBank:
             reason="" if valid else f"tracker timeout: no valid joint for {timeout} s",
         )
 
+    def fresh(self, t: float, max_age: float) -> BoolArray:
+        """The joints with a position measurement accepted from a frame captured within
+        ``max_age`` [s] before ``t`` [s, the sensors' clock] (``(J,)``)."""
+        return np.asarray(float(t) - self._state.t_acc[0] <= max_age, dtype=bool)
+
     # ------------------------------------------------------------------ checks
 
     def _reset_counters(self) -> None:

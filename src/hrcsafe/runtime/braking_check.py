@@ -1,0 +1,159 @@
+r"""A second, independent check of every command: can the robot still brake clear of the people?
+
+In the spirit of SARA shield's failsafe trajectory, and on its own code path (the robot's
+capsules from Pinocchio, the capsule distances of :mod:`hrcsafe.geometry.capsules`, nothing of
+the QP's rows or of the barrier kernel):
+
+1. the state the command leads to after one optimizer period :math:`\Delta t`:
+   :math:`q_1 = q + \dot q\Delta t + \tfrac12\ddot q\Delta t^2`, :math:`\dot q_1 = \dot q +
+   \ddot q\Delta t`;
+2. from there, every joint braking at the deceleration :math:`a` until it stops
+   (:math:`T_k = |\dot q_{1,k}|/a`, standstill at :math:`T_s = \max_k T_k`), sampled at
+   ``samples + 1`` instants; between two samples a point of the arm moves at most
+   :math:`\tfrac12\Delta\tau\, \sum_k |\dot q_{1,k}|\, R` (``R`` the arm's reach), by which every
+   robot capsule is grown;
+3. where each body part can be until the robot stands still: its tracked capsule (inflated for
+   hidden parts) grown by :math:`v_H\,(T_r + \Delta t + T_s)`, the speed bound ``human_speed``
+   times the reaction time, the period and the stopping time;
+4. the command passes when every robot capsule of the braking trajectory is clear of every
+   grown body part; otherwise the filter brakes now (``SafetyFilter`` mode ``brake``).
+
+A robot at rest whose braking volume (its own capsules) is clear passes; a person already inside
+the grown volume of a robot at rest makes every motion fail, so the robot waits until the person
+has moved away: no robot motion can reach a person before it has stopped, whatever the person
+does at up to ``human_speed``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hrcsafe.geometry.capsules import min_capsule_distances
+from hrcsafe.human.skeleton import Skeleton
+from hrcsafe.human.state import HumanState, inflated_radii
+from hrcsafe.robot.model import RobotModel
+
+FloatArray = NDArray[np.float64]
+
+
+class BrakingCheckResult(NamedTuple):
+    """The outcome of :meth:`BrakingCheck.check`.
+
+    Attributes
+    ----------
+    ok : bool
+        The command's braking trajectory stays clear of every grown body part.
+    clearance : float
+        The smallest clearance [m] (negative: overlap; ``inf``: nobody there).
+    stop_time : float
+        :math:`T_s` [s]: how long the robot needs to stop after the command.
+    robot_capsule, human_capsule : int
+        The closest pair (``-1`` when nobody is there).
+    """
+
+    ok: bool
+    clearance: float
+    stop_time: float
+    robot_capsule: int
+    human_capsule: int
+
+
+class BrakingCheck:
+    """The second check (module docstring).
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The arm (every capsule is checked, not only the barrier links).
+    skeleton : Skeleton
+        The human model (one person or several stacked, as the filter takes them).
+    human_speed : float
+        :math:`v_H` [m/s], the speed bound of every body part (ISO 13855: 2.0).
+    reaction_time : float
+        :math:`T_r` [s]: how old the tracked position may be.
+    deceleration : float
+        :math:`a` [rad/s^2], every joint's braking deceleration (the filter's brake).
+    samples : int
+        Intervals of the sampled braking trajectory (>= 1).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        skeleton: Skeleton,
+        human_speed: float,
+        reaction_time: float,
+        deceleration: float,
+        samples: int = 4,
+    ) -> None:
+        for name, v in (("human_speed", human_speed), ("reaction_time", reaction_time)):
+            if not (np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0, not {v}")
+        if not (np.isfinite(deceleration) and deceleration > 0.0):
+            raise ValueError(
+                f"deceleration must be a finite number > 0 [rad/s^2], not {deceleration}"
+            )
+        if not (isinstance(samples, int) and samples >= 1):
+            raise ValueError(f"samples must be an integer >= 1, not {samples!r}")
+        self.robot = robot
+        self.skeleton = skeleton
+        self.human_speed = float(human_speed)
+        self.reaction_time = float(reaction_time)
+        self.deceleration = float(deceleration)
+        self.samples = samples
+        self._frac = np.linspace(0.0, 1.0, samples + 1)
+        # the arm's reach from its base: the farthest capsule end point over the joint range is
+        # bounded by the sum of the link lengths; the capsules at q = 0 give it for a serial arm
+        a, b = robot.capsules_at(np.zeros(robot.nq))
+        self.reach = float(np.linalg.norm(np.concatenate([a, b]), axis=1).max()) + float(
+            robot.capsules.radius.max()
+        )
+
+    def braking_trajectory(self, q1: FloatArray, qd1: FloatArray) -> tuple[FloatArray, float]:
+        """Joint positions ``(samples + 1, nv)`` [rad] of braking from ``(q1, qd1)`` at the
+        deceleration, and the time to standstill [s]."""
+        a = self.deceleration
+        speed = np.abs(qd1)
+        t_stop = float(speed.max(initial=0.0)) / a
+        tau = self._frac[:, None] * t_stop
+        t_k = speed / a
+        tt = np.minimum(tau, t_k[None, :])
+        return q1[None, :] + np.sign(qd1)[None, :] * (speed * tt - 0.5 * a * tt * tt), t_stop
+
+    def check(
+        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, dt: float, human: HumanState
+    ) -> BrakingCheckResult:
+        """Whether the command ``qdd`` [rad/s^2], held for ``dt`` [s] from ``(q, qd)``, leaves a
+        braking trajectory clear of where the people can be (module docstring)."""
+        q1 = q + qd * dt + 0.5 * qdd * dt * dt
+        qd1 = qd + qdd * dt
+        Q, t_stop = self.braking_trajectory(q1, qd1)
+        ra, rb = self.robot.capsules_at_many(Q)
+        step = t_stop / self.samples
+        # how far any point can move between two samples (half of it: the nearer sample)
+        between = 0.5 * step * float(np.abs(qd1).sum()) * self.reach
+        rr = self.robot.capsules.radius + between
+        sk = self.skeleton
+        J = sk.n_joints
+        P = human.positions.shape[0] // J
+        off = (np.arange(P, dtype=np.int64) * J)[:, None]
+        prox = (sk.capsule_proximal[None, :] + off).ravel()
+        dist = (sk.capsule_distal[None, :] + off).ravel()
+        hr = inflated_radii(np.tile(sk.capsule_radius, P), prox, dist, human)
+        hr = hr + self.human_speed * (self.reaction_time + dt + t_stop)
+        valid = human.joint_valid[prox] & human.joint_valid[dist]
+        if not valid.any():
+            return BrakingCheckResult(True, float("inf"), t_stop, -1, -1)
+        K = Q.shape[0]
+        pos = np.where(human.joint_valid[:, None], human.positions, 0.0)
+        ha = np.broadcast_to(pos[prox], (K, prox.shape[0], 3))
+        hb = np.broadcast_to(pos[dist], (K, dist.shape[0], 3))
+        d, ri, hj = min_capsule_distances(
+            ra, rb, rr, ha, hb, hr, np.broadcast_to(valid, (K, valid.shape[0]))
+        )
+        k = int(np.argmin(d))
+        clearance = float(d[k])
+        return BrakingCheckResult(clearance > 0.0, clearance, t_stop, int(ri[k]), int(hj[k]))
