@@ -14,6 +14,17 @@ What a variant randomises (see :func:`make_variant`):
 * the cameras: their positions (±0.2 m), the scenario seed (all noise), a camera loss window
   (20 % of the variants), a stuck-value window (10 %), outliers (up to 1 % of joints).
 
+The built-in scenario ``around`` draws its variants from a family of its own
+(:data:`FAMILIES`): a point on a random robot link (any of its capsules, at a random time of
+the nominal path, where the link then is), a person standing at a random azimuth 0.3-0.5 m
+from it (outside the robot's base), facing it and reaching for it with the right hand, the
+target on the link's surface up to 5 cm inside the robot's way, at 0.4-2.0 m/s, holding
+0.3-2.0 s, the reach starting before the link gets there; two cameras in front of the person
+(40-70 degrees to either side, 2.5-3 m away); each run lasts until the task could be done at
+nominal speed after the hand is back at rest, plus 1 s.  The report then breaks the runs down
+per robot link (``by_robot_link``: the link closest at the smallest separation) and gives the
+completion of the runs in which the person left (``task_completion_rate_person_left``).
+
 Every run with a contact or a QP failure is saved as a standalone scenario file (``--out``) that
 ``hrcsafe run FILE --controller NAME`` replays exactly.
 """
@@ -40,6 +51,11 @@ BACKENDS = ("process", "dask")
 
 #: The default camera positions of :func:`hrcsafe.sim.cameras.default_camera_pair`.
 _CAMERA_EYES = ((-1.2, -2.3, 1.6), (-0.6, 2.5, 0.9))
+
+#: Built-in scenarios whose campaign variants are drawn by a family of their own: ``around``,
+#: people all around the robot (:func:`_around_person`).
+FAMILIES = ("around",)
+_AROUND_CACHE: dict[str, dict[str, Any]] = {}
 
 #: Human-speed buckets [m/s] of the contact report.
 SPEED_BUCKETS = (0.0, 1.0, 1.6, 2.0, math.inf)
@@ -87,6 +103,105 @@ def _vicon_placement(name: str, data_dir: Any, rng: np.random.Generator) -> dict
     }
 
 
+# ------------------------------------------------------------------------ the ``around`` family
+
+#: How long the person of an ``around`` variant stays away after the reach at least [s]: the
+#: run lasts until the task could be done at nominal speed after the person left, plus 1 s.
+AROUND_TAIL_S = 1.0
+#: The robot's capsules a person of the ``around`` family reaches for, and how far beyond the
+#: capsule's surface the hand's target lies (on the robot's way) [m].
+AROUND_TARGET_GAP_M = (0.0, 0.05)
+
+
+def _path_configurations(base: Scenario, n: int = 25) -> tuple[Any, Any, list[Any]]:
+    """The robot, its nominal path and the joint configurations at ``n`` equally spaced path
+    times (IK along the path, each solve seeded with the previous one)."""
+    from hrcsafe.geometry.transforms import RigidTransform
+    from hrcsafe.robot.model import RobotModel
+    from hrcsafe.sim.loop import build_path
+
+    robot = RobotModel.load(base.robot.name)
+    path, q0 = build_path(base, robot)
+    R_world = RigidTransform.from_rpy_xyz(base.path.orientation_rpy, (0, 0, 0)).rotation
+    R = base.robot.base.inverse().rotation @ R_world
+    qs, q = [], q0
+    for tau in np.linspace(0.0, path.duration, n):
+        q = robot.inverse_kinematics(path.reference(float(tau)).position, R, q)
+        qs.append(q)
+    return robot, path, qs
+
+
+def _around_person(
+    base: Scenario, rng: np.random.Generator, cache: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A scripted person anywhere around the robot reaching with the right hand for a point of
+    any robot link at the time the link is there on its nominal path: ``(human table,
+    drawn)``."""
+    if "path" not in cache:
+        cache["path"] = _path_configurations(base)
+    robot, path, qs = cache["path"]
+    k = int(rng.integers(len(qs)))
+    tau = path.duration * k / (len(qs) - 1)
+    a, b = robot.capsules_at(qs[k])
+    link = int(rng.integers(robot.capsules.n))
+    p = a[link] + rng.uniform(0.0, 1.0) * (b[link] - a[link])
+    # the person stands anywhere around that point, outside the robot's base
+    for _ in range(50):
+        phi = rng.uniform(-math.pi, math.pi)
+        d = rng.uniform(0.3, 0.5)
+        pelvis = p + d * np.array([math.cos(phi), math.sin(phi), 0.0])
+        if math.hypot(pelvis[0], pelvis[1]) > 0.45:
+            break
+    pelvis[2] = float(np.clip(p[2] - rng.uniform(0.1, 0.35), -0.4, 0.4))
+    # the target: on the link's surface toward the person, a little inside the robot's way
+    toward = pelvis - p
+    toward[2] = 0.0
+    toward /= max(float(np.linalg.norm(toward)), 1e-9)
+    gap = rng.uniform(*AROUND_TARGET_GAP_M)
+    target = p + toward * (robot.capsules.radius[link] + gap)
+    yaw = math.degrees(math.atan2(p[1] - pelvis[1], p[0] - pelvis[0]))
+    peak = float(rng.uniform(0.4, 2.0))
+    hold = float(rng.uniform(0.3, 2.0))
+    start = float(rng.uniform(0.0, max(0.0, tau - 0.3)))
+    human = {
+        "kind": "scripted",
+        "pelvis_xyz": [float(x) for x in base.robot.base.apply(pelvis)],
+        "yaw_deg": yaw,
+        "target_xyz": [float(x) for x in base.robot.base.apply(target)],
+        "start_s": start,
+        "hold_s": hold,
+        "peak_speed": peak,
+    }
+    drawn = {
+        "peak_hand_speed": peak,
+        "link": robot.capsules.names[link],
+        "azimuth_deg": round(math.degrees(phi), 1),
+    }
+    return human, drawn
+
+
+def _around_cameras(pelvis_world: Any, rng: np.random.Generator) -> list[dict[str, Any]]:
+    """Two cameras in front of the person (between the person and the robot and beyond, 40-70
+    degrees to either side), 2.5-3 m away and 1.2-1.8 m up, looking at the chest."""
+    pel = np.asarray(pelvis_world, dtype=float)
+    facing = math.atan2(-pel[1], -pel[0])  # toward the robot's base
+    cams = []
+    for k, side in enumerate((-1.0, 1.0)):
+        ang = facing + side * math.radians(rng.uniform(40.0, 70.0))
+        r = rng.uniform(2.5, 3.0)
+        eye = pel + np.array([r * math.cos(ang), r * math.sin(ang), 0.0])
+        eye[2] = rng.uniform(1.2, 1.8)
+        cams.append(
+            {
+                "id": "main" if k == 0 else "secondary",
+                "eye": [float(x) for x in eye],
+                "target": [float(pel[0]), float(pel[1]), float(pel[2] + 0.4)],
+                "outlier_probability": float(rng.uniform(0.0, 0.01)),
+            }
+        )
+    return cams
+
+
 def make_variant(
     base: Scenario, seed: int, index: int, perception: str = "cameras", data_dir: Any = None
 ) -> tuple[Scenario, dict[str, Any]]:
@@ -100,8 +215,8 @@ def make_variant(
 
     last: ConfigError | None = None
     for attempt in range(20):
-        scenario, drawn = _draw_variant(base, seed, index, attempt, perception, data_dir)
         try:
+            scenario, drawn = _draw_variant(base, seed, index, attempt, perception, data_dir)
             build_human(scenario.human, default_skeleton(), scenario.robot.base.inverse())
         except ConfigError as exc:
             last = exc
@@ -121,10 +236,14 @@ def _draw_variant(
     raw["seed"] = int(rng.integers(0, 2**31 - 1))
     drawn: dict[str, Any] = {}
     human = dict(raw.get("human", {"kind": "none"}))
-    use_vicon = human.get("kind") == "vicon" or (
-        human.get("kind") == "scripted" and rng.uniform() < 0.25
+    around = base.name in FAMILIES
+    use_vicon = not around and (
+        human.get("kind") == "vicon" or (human.get("kind") == "scripted" and rng.uniform() < 0.25)
     )
-    if use_vicon:
+    if around:
+        human, drawn_person = _around_person(base, rng, _AROUND_CACHE.setdefault(base.name, {}))
+        drawn.update(drawn_person)
+    elif use_vicon:
         from hrcsafe.human.vicon import RecordingRegistry
 
         names = RecordingRegistry.discover(data_dir).names
@@ -150,7 +269,9 @@ def _draw_variant(
     tracking = dict(raw.get("tracking", {}))
     tracking["mode"] = perception
     cams = []
-    for k, eye in enumerate(_CAMERA_EYES):
+    if around:
+        cams = _around_cameras(human["pelvis_xyz"], rng)
+    for k, eye in enumerate(() if around else _CAMERA_EYES):
         cam: dict[str, Any] = {
             "id": "main" if k == 0 else "secondary",
             "eye": [float(x) for x in np.asarray(eye) + rng.uniform(-0.2, 0.2, 3)],
@@ -168,6 +289,17 @@ def _draw_variant(
     tracking["cameras"] = cams
     raw["tracking"] = tracking
     scenario = parse_scenario(_toml(raw), f"campaign:{raw['name']}")
+    if around:
+        # long enough for the task at nominal speed after the person has withdrawn
+        from hrcsafe.human.skeleton import default_skeleton
+        from hrcsafe.sim.humans import build_human
+
+        motion = build_human(scenario.human, default_skeleton(), scenario.robot.base.inverse())
+        _, path, _ = _AROUND_CACHE[base.name]["path"]
+        end = float(getattr(motion, "duration", base.duration_s))
+        raw["duration_s"] = max(base.duration_s, end + path.duration + AROUND_TAIL_S)
+        drawn["person_done_s"] = round(end, 3)
+        scenario = parse_scenario(_toml(raw), f"campaign:{raw['name']}")
     return scenario, drawn
 
 
@@ -232,6 +364,18 @@ def aggregate(records: Sequence[RunRecord], controllers: Sequence[str]) -> dict[
                 "contact_runs": sum(contact[k] for k in idx),
                 "robot_caused_contact_runs": sum(robot[k] for k in idx),
             }
+        links: dict[str, dict[str, int]] = {}
+        for k, summ in enumerate(sums):
+            name = summ.get("min_separation_link") or "none"
+            e = links.setdefault(
+                name, {"runs": 0, "contact_runs": 0, "robot_caused_contact_runs": 0}
+            )
+            e["runs"] += 1
+            e["contact_runs"] += int(contact[k])
+            e["robot_caused_contact_runs"] += int(robot[k])
+        # the runs in which the person withdraws with time left for the task at nominal speed
+        # (the around family's scripted people, by construction)
+        left = [k for k, r in enumerate(records) if r.drawn.get("person_done_s") is not None]
         out[c] = {
             "runs": len(sums),
             "contact_runs": int(sum(contact)),
@@ -242,6 +386,11 @@ def aggregate(records: Sequence[RunRecord], controllers: Sequence[str]) -> dict[
             "stopped_s_total": float(sum(s["stopped_s"] for s in sums)),
             "qp_failure_runs": int(sum(s["qp_failures"] > 0 for s in sums)),
             "by_human_speed_mps": buckets,
+            "by_robot_link": dict(sorted(links.items())),
+            "person_left_runs": len(left),
+            "task_completion_rate_person_left": (
+                float(np.mean([done[k] for k in left])) if left else None
+            ),
         }
     return out
 

@@ -369,6 +369,9 @@ def _summary(
         "control_rate_hz": 1.0 / cset.period,
         "max_human_speed_mps": scores.max_human_speed,
         "closest_link": robot_names[int(np.argmax(closest))] if closest.any() else None,
+        "min_separation_link": (
+            robot_names[scores.min_robot_capsule] if scores.min_robot_capsule >= 0 else None
+        ),
         "realtime_factor": scenario.duration_s / wall if wall > 0 else None,
     }
     summary.update(percept.summary())

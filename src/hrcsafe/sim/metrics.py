@@ -150,12 +150,16 @@ class Scores(NamedTuple):
         Steps each robot capsule was the closest one within 0.3 m.
     max_human_speed : float
         Largest true joint speed [m/s] (1-ms differences of a smooth motion).
+    min_robot_capsule : int
+        The robot capsule closest to the person when the separation was smallest (``-1``:
+        nobody there).
     """
 
     separation: FloatArray
     robot_caused_contact_steps: int
     closest_counts: NDArray[np.int64]
     max_human_speed: float
+    min_robot_capsule: int = -1
 
 
 def score_run(
@@ -198,4 +202,5 @@ def score_run(
     if both.any():
         step = np.linalg.norm(pos[1:] - pos[:-1], axis=2)[both] / dt
         max_speed = float(step.max())
-    return Scores(sep, robot_caused, closest, max_speed)
+    k_min = int(np.argmin(d_all))
+    return Scores(sep, robot_caused, closest, max_speed, int(ri[k_min]))

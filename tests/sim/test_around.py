@@ -1,0 +1,99 @@
+"""The ``around`` campaign family: people anywhere around the robot, reaching for any link."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hrcsafe.sim.campaign import AROUND_TAIL_S, RunRecord, aggregate, make_variant
+from hrcsafe.sim.scenario import load_scenario, parse_scenario
+
+
+@pytest.fixture(scope="module")
+def variants():
+    base = load_scenario("around")
+    return base, [make_variant(base, 0, i) for i in range(40)]
+
+
+def test_around_variants_are_deterministic(variants) -> None:
+    base, vs = variants
+    again, drawn = make_variant(base, 0, 3)
+    assert again.to_toml() == vs[3][0].to_toml() and drawn == vs[3][1]
+    assert parse_scenario(vs[3][0].to_toml()).human.kind == "scripted"
+
+
+def test_people_stand_all_around_and_reach_every_link(variants) -> None:
+    _, vs = variants
+    az = np.array([d["azimuth_deg"] for _, d in vs])
+    counts, _ = np.histogram(az, bins=4, range=(-180, 180))
+    assert (counts > 0).all()  # every quadrant around the point reached for
+    links = {d["link"] for _, d in vs}
+    assert len(links) >= 5
+    speeds = [d["peak_hand_speed"] for _, d in vs]
+    assert min(speeds) >= 0.4 and max(speeds) <= 2.0 and max(speeds) > 1.6
+    for sc, _ in vs:
+        pel = np.asarray(sc.human.pelvis_xyz)
+        assert math.hypot(pel[0], pel[1]) > 0.45  # nobody inside the robot's base
+
+
+def test_every_run_lasts_until_the_task_can_be_done_after_the_person_left(variants) -> None:
+    base, vs = variants
+    for sc, d in vs:
+        assert sc.duration_s >= d["person_done_s"] + 3.9 + AROUND_TAIL_S - 1e-9
+        assert sc.duration_s >= base.duration_s
+
+
+def test_the_cameras_look_at_the_person_from_the_front(variants) -> None:
+    _, vs = variants
+    for sc, _ in vs:
+        pel = np.asarray(sc.human.pelvis_xyz)
+        for cam in sc.tracking.cameras:
+            eye, target = np.asarray(cam.eye), np.asarray(cam.target)
+            np.testing.assert_allclose(target[:2], pel[:2], atol=1e-12)
+            to_eye = (eye - pel)[:2]
+            # in front of the person's chest (within 90 degrees of the robot's direction)
+            toward_robot = -pel[:2] / np.linalg.norm(pel[:2])
+            assert to_eye @ toward_robot > 0.0
+            assert np.linalg.norm(to_eye) >= 2.5 - 1e-9
+
+
+def test_the_report_breaks_runs_down_per_link_and_counts_the_people_who_left() -> None:
+    summaries = [
+        {"contact_steps": c, "robot_caused_contact_steps": r, "task_completed": done,
+         "task_time_s": 4.0 if done else None, "nominal_task_time_s": 3.9, "stopped_s": 0.0,
+         "qp_failures": 0, "min_separation_m": 0.1, "max_human_speed_mps": 1.0,
+         "min_separation_link": link, "duration_s": 10.0}
+        for c, r, done, link in ((0, 0, True, "forearm"), (5, 2, False, "forearm"),
+                                 (0, 0, True, "wrist_1"))
+    ]  # fmt: skip
+    recs = [
+        RunRecord(k, "", {"person_done_s": 3.0} if k < 2 else {}, {"cbf": s})
+        for k, s in enumerate(summaries)
+    ]
+    out = aggregate(recs, ["cbf"])["cbf"]
+    assert out["by_robot_link"] == {
+        "forearm": {"runs": 2, "contact_runs": 1, "robot_caused_contact_runs": 1},
+        "wrist_1": {"runs": 1, "contact_runs": 0, "robot_caused_contact_runs": 0},
+    }
+    assert out["person_left_runs"] == 2 and out["task_completion_rate_person_left"] == 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("index", [15, 24])
+def test_the_braking_check_keeps_reaches_for_the_arm_from_being_hit(index: int) -> None:
+    """Two ``around`` variants (a person reaching for the forearm from the front, for the wrist
+    from behind and to the right, at 1.5-1.6 m/s) in which the barrier alone lets the arm move
+    into the hand: with the braking check on, no contact is robot-caused."""
+    import copy
+
+    from hrcsafe.sim.loop import simulate
+    from hrcsafe.sim.scenario import parse_data
+
+    sc, _ = make_variant(load_scenario("around"), 0, index)
+    raw = copy.deepcopy(sc.raw)
+    raw.setdefault("controller", {})["braking_check"] = True
+    s = simulate(parse_data(raw, f"around variant {index}"), "cbf").summary
+    assert s["robot_caused_contact_steps"] == 0
+    assert s["safety_events"]["braking_check_stops"] > 0
