@@ -404,8 +404,6 @@ class SafetyFilter:
         try:
             kin = self.robot.kinematics(q, qd)
             cmd = self._cycle(t0, t, kin, human, nominal, speed_scale)
-            if self.braking_check is not None and cmd.mode in ("qp", "fallback"):
-                cmd = self._second_check(t0, t, q, qd, cmd, human)
         except Exception as exc:  # a safety cycle never raises: it brakes
             self.errors += 1
             # the traceback once per run of failing cycles, then at debug level
@@ -488,7 +486,7 @@ class SafetyFilter:
                     self.graded_steps += 1
                     reason = f"{reason}: graded"
                     self._note("fallback", t, self.fallback_steps, reason)
-                    return Command(
+                    cmd = Command(
                         gs.x[: qd.shape[0]],
                         "fallback",
                         reason,
@@ -499,8 +497,9 @@ class SafetyFilter:
                         kin,
                         (time.perf_counter_ns() - t0) / 1e3,
                     )
+                    return self._second_check(t0, t, kin, human, cmd)
             self._note("fallback", t, self.fallback_steps, reason)
-            return Command(
+            cmd = Command(
                 _never_faster(fallback_acceleration(qd, s), qd, s.period),
                 "fallback",
                 reason,
@@ -511,8 +510,9 @@ class SafetyFilter:
                 kin,
                 (time.perf_counter_ns() - t0) / 1e3,
             )
+            return self._second_check(t0, t, kin, human, cmd)
         self._note("qp", t, 0, "")
-        return Command(
+        cmd = Command(
             solution.x,
             "qp",
             "",
@@ -523,16 +523,17 @@ class SafetyFilter:
             kin,
             (time.perf_counter_ns() - t0) / 1e3,
         )
+        return self._second_check(t0, t, kin, human, cmd)
 
     def _second_check(
-        self, t0: int, t: float, q: FloatArray, qd: FloatArray, cmd: Command, human: HumanState
+        self, t0: int, t: float, kin: RobotKinematics, human: HumanState, cmd: Command
     ) -> Command:
-        """``cmd``, or braking now when its braking trajectory is not clear of the people."""
-        checked, _ = self.human_problem(t, human)
+        """``cmd``, or with a braking check configured braking now when the braking
+        trajectory after ``cmd`` is not clear of the people (``human``: the checked state)."""
         check = self.braking_check
-        if checked is None or check is None:  # unreachable: the cycle braked for it already
+        if check is None:
             return cmd
-        res = check.check(q, qd, cmd.qdd, self.settings.period, checked)
+        res = check.check(kin.q, kin.qd, cmd.qdd, self.settings.period, human)
         if res.ok:
             return cmd
         self.braking_check_stops += 1
@@ -542,7 +543,7 @@ class SafetyFilter:
             f"{names[res.robot_capsule]} {res.clearance:.3f} m inside where a person can be "
             f"within {res.stop_time:.3f} s"
         )
-        return self._brake(t0, t, qd, why, cmd.kinematics, cmd.nominal)
+        return self._brake(t0, t, kin.qd, why, kin, cmd.nominal)
 
     def _graded(
         self, problem: QPProblem, rows: tuple[BarrierRows, ...], qd: FloatArray
