@@ -255,3 +255,30 @@ def test_positions_many_equal_one_time_at_a_time(kw: dict[str, float]) -> None:
     hp, hok = h.joint_positions_many(ts[:5])
     np.testing.assert_array_equal(hp, np.broadcast_to(h.positions, hp.shape))
     assert hok.shape == (5, SK.n_joints) and hok.all()
+
+
+def test_the_left_hand_reaches_with_exact_rates_and_the_right_arm_still() -> None:
+    """``hand = "left"``: the left hand tip reaches the target (the mirror of the right's), its
+    rates match finite differences, the right arm keeps its rest pose."""
+    left_target = (TARGET[0], -TARGET[1], TARGET[2])
+    m = ScriptedReach(target=left_target, hand="left")  # type: ignore[arg-type]
+    lh = SK.joint_index("l_hand")
+    t_target = m.t_start + m.reach_duration + 0.5 * m.hold_s
+    np.testing.assert_allclose(m.kinematics(t_target)[0][lh], left_target, atol=1e-12)
+    right = [SK.joint_index(n) for n in ("r_elbow", "r_wrist", "r_hand")]
+    rest = m.rest_positions
+    h = 1e-5
+    for t in away_from_phase_edges(m, 30, seed=4):
+        p, v, a = m.kinematics(t)
+        np.testing.assert_array_equal(p[right], rest[right])
+        pp, vp, _ = m.kinematics(t + h)
+        pm, vm, _ = m.kinematics(t - h)
+        np.testing.assert_allclose(v, (pp - pm) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(a, (vp - vm) / (2 * h), atol=2e-5)
+    # the mirror image of the right hand's reach (the default person faces -x at y = 0)
+    r = reach()
+    pr = r.kinematics(t_target)[0][HAND]
+    np.testing.assert_allclose(m.kinematics(t_target)[0][lh], pr * [1, -1, 1], atol=1e-12)
+    with pytest.raises(ConfigError) as err:
+        ScriptedReach(target=TARGET, hand="both")  # type: ignore[arg-type]
+    assert err.value.key == "hand"

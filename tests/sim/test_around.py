@@ -81,17 +81,18 @@ def test_the_report_breaks_runs_down_per_link_and_counts_the_people_who_left() -
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("index", [15, 24])
+@pytest.mark.parametrize("index", [20, 37])
 def test_the_braking_check_keeps_reaches_for_the_arm_from_being_hit(index: int) -> None:
-    """Two ``around`` variants (a person reaching for the forearm from the front, for the wrist
-    from behind and to the right, at 1.5-1.6 m/s) in which the barrier alone lets the arm move
-    into the hand: with the braking check on, no contact is robot-caused."""
+    """Two ``around`` variants (reaches for the forearm at 1.1-1.5 m/s, with the right hand from
+    the robot's front left, with the left hand from its front right) in which the barrier alone
+    lets the arm move into the hand: with the braking check on, no contact is robot-caused."""
     import copy
 
     from hrcsafe.sim.loop import simulate
     from hrcsafe.sim.scenario import parse_data
 
     sc, _ = make_variant(load_scenario("around"), 0, index)
+    assert simulate(sc, "cbf").summary["robot_caused_contact_steps"] > 0
     raw = copy.deepcopy(sc.raw)
     raw.setdefault("controller", {})["braking_check"] = True
     s = simulate(parse_data(raw, f"around variant {index}"), "cbf").summary

@@ -334,7 +334,8 @@ class StandingHuman:
 
 @dataclass(frozen=True, eq=False)
 class ScriptedReach:
-    """A standing person whose right hand reaches to a target and back (minimum jerk).
+    """A standing person whose right (or left) hand reaches to a target and back (minimum
+    jerk).
 
     Timeline: rest until ``t_start``; then ``repeats`` times: reach (``reach_s``), hold
     (``hold_s``), withdraw (``withdraw_s``), and ``pause_s`` at rest between repeats; rest for
@@ -345,7 +346,9 @@ class ScriptedReach:
     Attributes
     ----------
     target : tuple of float
-        Point [m], world, that the right hand tip reaches.
+        Point [m], world, that the hand tip reaches.
+    hand : {"right", "left"}
+        The hand that reaches (``r_hand`` or ``l_hand``; the other arm stays at rest).
     pelvis, yaw, body, skeleton
         As for :class:`StandingHuman`.
     t_start, hold_s, pause_s, tail_s : float
@@ -368,6 +371,7 @@ class ScriptedReach:
 
     target: tuple[float, float, float]
     pelvis: tuple[float, float, float] = (0.9, 0.0, 0.15)
+    hand: str = "right"
     yaw: float = math.pi
     body: BodyDimensions = field(default_factory=BodyDimensions)
     t_start: float = 0.5
@@ -400,11 +404,14 @@ class ScriptedReach:
                 raise ConfigError(key, value, "a finite time >= 0 s")
         if not (isinstance(self.repeats, int) and self.repeats >= 1):
             raise ConfigError("repeats", self.repeats, "an integer >= 1")
+        if self.hand not in ("right", "left"):
+            raise ConfigError("hand", self.hand, '"right" or "left"')
+        side = self.hand[0]
         rest, poles = _rest_pose(pelvis, self.yaw, self.body, sk)
         names = sk.joint_names
-        shoulder = rest[names.index("r_shoulder")]
-        hand0 = rest[names.index("r_hand")]
-        self._check_reachable(shoulder, hand0, target, poles["r"])
+        shoulder = rest[names.index(f"{side}_shoulder")]
+        hand0 = rest[names.index(f"{side}_hand")]
+        self._check_reachable(shoulder, hand0, target, poles[side])
         dist = float(np.linalg.norm(target - hand0))
         if self.reach_s is not None and self.peak_speed is not None:
             raise ConfigError(
@@ -434,10 +441,10 @@ class ScriptedReach:
             )
         object.__setattr__(self, "_sk", sk)
         object.__setattr__(self, "_rest", rest)
-        object.__setattr__(self, "_pole", poles["r"])
+        object.__setattr__(self, "_pole", poles[side])
         object.__setattr__(self, "_reach", float(reach))
         object.__setattr__(self, "_withdraw", float(withdraw))
-        object.__setattr__(self, "_fast", _ArmCache.of(rest, target, sk, self.body))
+        object.__setattr__(self, "_fast", _ArmCache.of(rest, target, sk, self.body, side))
 
     def _check_reachable(
         self, shoulder: FloatArray, hand0: FloatArray, target: FloatArray, pole: FloatArray
@@ -449,7 +456,8 @@ class ScriptedReach:
             raise ConfigError(
                 "target",
                 self.target,
-                f"a point the right arm can reach: it is {dist:.3f} m from the right shoulder "
+                f"a point the {self.hand} arm can reach: it is {dist:.3f} m from the {self.hand} "
+                "shoulder "
                 f"{np.round(shoulder, 3).tolist()}, the arm is {arm:.3f} m long (upper arm "
                 f"{b.upper_arm} + forearm {b.forearm} + hand {b.hand}), usable up to "
                 f"{MAX_REACH_FRACTION * arm:.3f} m; move the target or the person closer",
@@ -462,7 +470,7 @@ class ScriptedReach:
             raise ConfigError(
                 "target",
                 self.target,
-                f"a hand path that keeps {inner:.3f} m from the right shoulder (it passes "
+                f"a hand path that keeps {inner:.3f} m from the {self.hand} shoulder (it passes "
                 f"{d.min():.3f} m from it)",
             )
         n = (path - shoulder) / d[:, None]
@@ -647,7 +655,7 @@ class ScriptedReach:
     def state(self, t: float) -> HumanState:
         """True state at ``t`` [s]; quaternion signs agree with the rest pose's.
 
-        Only the right arm's three bones are recomputed (the rest of the body keeps its rest
+        Only the reaching arm's three bones are recomputed (the rest of the body keeps its rest
         frames); the states at rest and at the target, which hold still, are kept.
         """
         s, ds, dds = self.phase(t)
@@ -664,7 +672,7 @@ class ScriptedReach:
 
 @dataclass(frozen=True, eq=False)
 class _ArmCache:
-    """What :class:`ScriptedReach` keeps: only the right arm moves."""
+    """What :class:`ScriptedReach` keeps: only the reaching arm moves."""
 
     body: _PartlyMoving  # the rest pose, for states with the arm moved
     arm: tuple[int, int, int]  # elbow, wrist, hand tip
@@ -677,15 +685,21 @@ class _ArmCache:
     still: dict[float, HumanState]  # states at rest (s = 0) and at the target (s = 1)
 
     @staticmethod
-    def of(rest: FloatArray, target: FloatArray, sk: Skeleton, body: BodyDimensions) -> _ArmCache:
+    def of(
+        rest: FloatArray, target: FloatArray, sk: Skeleton, body: BodyDimensions, side: str = "r"
+    ) -> _ArmCache:
         names = sk.joint_names
-        arm = (names.index("r_elbow"), names.index("r_wrist"), names.index("r_hand"))
+        arm = (
+            names.index(f"{side}_elbow"),
+            names.index(f"{side}_wrist"),
+            names.index(f"{side}_hand"),
+        )
         return _ArmCache(
             body=_PartlyMoving(rest, arm, sk),
             arm=arm,
             arm_index=np.array(arm),
             zero=np.zeros_like(rest),
-            shoulder=rest[names.index("r_shoulder")],
+            shoulder=rest[names.index(f"{side}_shoulder")],
             hand0=rest[arm[2]],
             delta=target - rest[arm[2]],
             wrist_ratio=body.forearm / (body.forearm + body.hand),

@@ -17,7 +17,7 @@ What a variant randomises (see :func:`make_variant`):
 The built-in scenario ``around`` draws its variants from a family of its own
 (:data:`FAMILIES`): a point on a random robot link (any of its capsules, at a random time of
 the nominal path, where the link then is), a person standing at a random azimuth 0.3-0.5 m
-from it (outside the robot's base), facing it and reaching for it with the right hand, the
+from it (outside the robot's base), facing it and reaching for it with either hand, the
 target on the link's surface up to 5 cm inside the robot's way, at 0.4-2.0 m/s, holding
 0.3-2.0 s, the reach starting before the link gets there; two cameras in front of the person
 (40-70 degrees to either side, 2.5-3 m away); each run lasts until the task could be done at
@@ -134,7 +134,7 @@ def _path_configurations(base: Scenario, n: int = 25) -> tuple[Any, Any, list[An
 def _around_person(
     base: Scenario, rng: np.random.Generator, cache: dict[str, Any]
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """A scripted person anywhere around the robot reaching with the right hand for a point of
+    """A scripted person anywhere around the robot reaching with either hand for a point of
     any robot link at the time the link is there on its nominal path: ``(human table,
     drawn)``."""
     if "path" not in cache:
@@ -163,8 +163,10 @@ def _around_person(
     peak = float(rng.uniform(0.4, 2.0))
     hold = float(rng.uniform(0.3, 2.0))
     start = float(rng.uniform(0.0, max(0.0, tau - 0.3)))
+    hand = "right" if rng.uniform() < 0.5 else "left"
     human = {
         "kind": "scripted",
+        "hand": hand,
         "pelvis_xyz": [float(x) for x in base.robot.base.apply(pelvis)],
         "yaw_deg": yaw,
         "target_xyz": [float(x) for x in base.robot.base.apply(target)],
@@ -174,6 +176,7 @@ def _around_person(
     }
     drawn = {
         "peak_hand_speed": peak,
+        "hand": hand,
         "link": robot.capsules.names[link],
         "azimuth_deg": round(math.degrees(phi), 1),
     }

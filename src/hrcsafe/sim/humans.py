@@ -136,6 +136,7 @@ def scripted_from_spec(spec: ScriptedHumanSpec, skeleton: Skeleton) -> HumanMoti
         return ScriptedReach(
             target=spec.target_xyz,  # type: ignore[arg-type]
             pelvis=spec.pelvis_xyz,  # type: ignore[arg-type]
+            hand=spec.hand,
             skeleton=skeleton,
             **opt,
         )

@@ -134,7 +134,7 @@ class NoHumanSpec(Settings):
 
 @dataclass(frozen=True, kw_only=True)
 class ScriptedHumanSpec(Settings):
-    """``[human] kind = "scripted"``: a standing person reaching with the right hand
+    """``[human] kind = "scripted"``: a standing person reaching with one hand
     (:class:`~hrcsafe.human.scripted.ScriptedReach`; unset values take its defaults).
 
     Attributes
@@ -144,7 +144,9 @@ class ScriptedHumanSpec(Settings):
     pelvis_xyz : tuple of 3 float
         Where the person stands (the pelvis) [m], world frame.
     target_xyz : tuple of 3 float
-        The point the right hand reaches [m], world frame.
+        The point the hand reaches [m], world frame.
+    hand : {"right", "left"}
+        The hand that reaches.
     yaw_deg : float
         Facing direction [deg] (180: facing the robot at the origin).
     start_s : float
@@ -169,6 +171,7 @@ class ScriptedHumanSpec(Settings):
     kind: str = choice("scripted", options=("scripted",))
     pelvis_xyz: tuple[float, ...] = numbers(n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m")
     target_xyz: tuple[float, ...] = numbers(n=3, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m")
+    hand: str = choice("right", options=("right", "left"))
     yaw_deg: float | None = optional(number(lo=-360.0, hi=360.0, unit="deg"))
     start_s: float | None = optional(number(lo=0.0, hi=MAX_DURATION_S, unit="s"))
     reach_s: float | None = optional(number(lo=0.0, hi=60.0, lo_open=True, unit="s"))
