@@ -105,8 +105,9 @@ class BrakingCheck:
         self.deceleration = float(deceleration)
         self.samples = samples
         self._frac = np.linspace(0.0, 1.0, samples + 1)
-        # the arm's reach from its base: the farthest capsule end point over the joint range is
-        # bounded by the sum of the link lengths; the capsules at q = 0 give it for a serial arm
+        # the arm's reach from its base, taken at q = 0 (the UR arms' stretched pose: their
+        # farthest capsule end point); for an arm whose q = 0 is folded this underestimates the
+        # reach, and a bound from the joint placements would be the general one
         a, b = robot.capsules_at(np.zeros(robot.nq))
         self.reach = float(np.linalg.norm(np.concatenate([a, b]), axis=1).max()) + float(
             robot.capsules.radius.max()
