@@ -19,6 +19,7 @@ from hrcsafe.sim.scenario import (
     ScriptedHumanSpec,
     TrackingSpec,
     ViconHumanSpec,
+    WalkPointSpec,
 )
 from hrcsafe.tracking.lkf import LkfSettings
 from hrcsafe.tracking.qekf import EkfSettings
@@ -32,6 +33,7 @@ TABLES = [
     (PathSpec, "path"),
     (ScriptedHumanSpec, "human"),
     (ViconHumanSpec, "human"),
+    (WalkPointSpec, "human.walk[k]"),
     (TrackingSpec, "tracking"),
     (EstimatorSettings, "tracking"),
     (CameraSpec, "tracking.cameras[k]"),

@@ -56,6 +56,7 @@ REQUIRED: dict[str, dict[str, Any]] = {
     "PathSpec": {"waypoints": [[0.4, -0.2, 0.3], [0.4, 0.2, 0.3]], "speed": 0.3},
     "ScriptedHumanSpec": {"pelvis_xyz": (1.0, 0.0, 0.2), "target_xyz": (0.6, 0.0, 0.4)},
     "ViconHumanSpec": {"recording": "HumanRobotHandover-0"},
+    "WalkPointSpec": {"xy": (1.0, 0.5)},
     "Scenario": {
         "name": "t",
         "duration_s": 1.0,

@@ -397,12 +397,21 @@ def _campaign(args: argparse.Namespace) -> int:
             "contact_runs",
             "robot_caused_contact_runs",
             "task_completion_rate",
+            "task_completion_rate_person_left",
             "task_time_ratio_median",
+            "task_delay_s_median",
             "stopped_s_total",
             "qp_failure_runs",
         )
         per = result["controllers"]
         rows = [(key, [per[n][key] for n in names]) for key in keys]
+        rows += [
+            (
+                f"robot-caused contact runs, {b} m/s",
+                [per[n]["by_human_speed_mps"][b]["robot_caused_contact_runs"] for n in names],
+            )
+            for b in per[names[0]]["by_human_speed_mps"]
+        ]
         rows += [
             (f"min_separation_m {q}", [per[n]["min_separation_m"][q] for n in names])
             for q in ("min", "p01", "median")

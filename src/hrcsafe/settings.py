@@ -119,6 +119,10 @@ class ControllerSettings(Settings):
         (:class:`~hrcsafe.runtime.braking_check.BrakingCheck`): braking after it must keep every
         robot capsule clear of where each body part can be (``human_speed`` times
         ``reaction_time`` plus the stopping time), or the robot brakes now (``cbf`` only).
+    body_parts : bool
+        Besides each link's row toward its closest capsule (eq. 8), a row toward the closest
+        capsule of every other body part within reach (``hocbf`` and separation rows; see
+        :mod:`hrcsafe.control.barriers`).
     fallback : {"graded", "paper"}
         When the rows cannot all be met: ``graded`` solves the QP with a slack on every row,
         weighted by how close its link is (the closest first), and pulls the rest toward braking;
@@ -159,6 +163,7 @@ class ControllerSettings(Settings):
     reaction_time: float = number(0.1, lo=0.0, hi=1.0, unit="s")
     approach_deceleration: float = number(5.0, lo=0.1, hi=100.0, unit="m/s^2")
     braking_check: bool = flag(False)
+    body_parts: bool = flag(True)
     fallback: FallbackKind = choice("graded", options=("graded", "paper"))
 
     @property
@@ -240,6 +245,7 @@ PAPER_CONTROLLER = ControllerSettings(
     feedforward=False,
     governor=False,
     separation=False,
+    body_parts=False,
     fallback="paper",
 )
 PAPER_LOOP = LoopSettings(bridge_period=0.008, tracker_period=0.04)

@@ -17,6 +17,9 @@ from barrier_reference import (
 
 from assertions import assert_close
 from hrcsafe.control.barriers import (
+    BODY_PARTS,
+    PART_ROW_RANGE,
+    BarrierRows,
     ExponentialBarrier,
     PaperBarrier,
     SeparationBarrier,
@@ -268,11 +271,14 @@ def test_compiled_rows_match_the_reference_form(ur5: RobotModel, barrier: str, p
     b = bs[-1] if barrier == "separation" else bs[0]
     want_cls = {"paper": PaperBarrier, "hocbf": ExponentialBarrier, "separation": SeparationBarrier}
     assert isinstance(b, want_cls[barrier])
+    part_rows = 0
     for k in range(30):
         q, qd = rng.uniform(-2, 2, 6), rng.uniform(-1, 1, 6)
         kin = ur5.kinematics(q, qd)
         human = _random_person(rng, kin.capsule_b[3] + rng.normal(0, 0.3, 3), invalid=k % 4)
-        got, want = b.rows(kin, human), reference_rows(b, kin, human)
+        rows, want = b.rows(kin, human), reference_rows(b, kin, human)
+        n = len(b.links)
+        got = _first_rows(rows, n)  # the closest capsules' rows, then the body parts'
         for name in got._fields:
             g, w = getattr(got, name), getattr(want, name)
             if name in ("names", "n_violated", "ds"):
@@ -280,6 +286,39 @@ def test_compiled_rows_match_the_reference_form(ur5: RobotModel, barrier: str, p
             else:
                 assert_close(g, w)
         assert_close(got.distance, want.distance)
+        # each body part's row: the link's row toward that part alone
+        sk = default_skeleton()
+        for r in range(n, rows.n):
+            part = rows.names[r].rsplit(":", 1)[1]
+            only = np.zeros(sk.n_joints, dtype=bool)
+            for c in BODY_PARTS[part]:
+                c_idx = sk.capsule_names.index(c)
+                only[[sk.capsule_proximal[c_idx], sk.capsule_distal[c_idx]]] = True
+            masked = dataclasses.replace(human, joint_valid=human.joint_valid & only)
+            ref = reference_rows(b, kin, masked)
+            k = int(np.flatnonzero(b.links == rows.links[r])[0])
+            assert rows.h[r] <= PART_ROW_RANGE
+            assert rows.human_capsule[r] == ref.human_capsule[k] != rows.human_capsule[k]
+            assert_close(rows.A[r], ref.A[k])
+            assert_close(rows.upper[r], ref.upper[k])
+            assert_close(rows.h[r], ref.h[k])
+            part_rows += 1
+    assert (part_rows > 0) == (barrier != "paper")  # the paper's barrier has no part rows
+
+
+def _first_rows(rows: BarrierRows, n: int) -> BarrierRows:
+    """The first ``n`` rows of ``rows``."""
+    out = {}
+    for name in rows._fields:
+        v = getattr(rows, name)
+        if name == "names":
+            v = v[:n]
+        elif name == "n_violated":
+            v = int(rows.violated[:n].sum())
+        elif name != "ds":
+            v = v[:n]
+        out[name] = v
+    return BarrierRows(**out)
 
 
 def test_several_people_take_the_closest_capsule_of_anybody(ur5: RobotModel) -> None:

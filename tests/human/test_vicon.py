@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import inspect
 import json
 from collections.abc import Callable
@@ -30,6 +31,7 @@ from hrcsafe.human.vicon import (
     RecordingRegistry,
     ViconRecording,
     find_data_dir,
+    packaged_data_dir,
     read_vicon_csv,
 )
 
@@ -51,10 +53,7 @@ README_TABLE = {
 
 @pytest.fixture(scope="module")
 def registry() -> RecordingRegistry:
-    try:
-        return RecordingRegistry.discover()
-    except ConfigError as exc:  # the data set is not part of the repository
-        pytest.skip(f"Vicon recordings not found: {exc}")
+    return RecordingRegistry.discover()  # the package's own copy unless $HRCSAFE_DATA_DIR
 
 
 @pytest.fixture(scope="module")
@@ -172,6 +171,40 @@ def test_motion_gaps_are_invalid(registry: RecordingRegistry) -> None:
 
 
 # ---- registry ---------------------------------------------------------------------------
+
+
+def test_the_package_ships_the_recordings(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(DATA_DIR_ENV, raising=False)
+    reg = RecordingRegistry.discover()
+    assert reg.root == packaged_data_dir().resolve()
+    assert set(reg.names) == set(README_TABLE)
+    assert (reg.root / "LICENSE").read_text().startswith("MIT")
+    for name, (frames, gaps) in README_TABLE.items():
+        assert reg.path(name).suffix == ".gz"
+        rec = reg.load(name)
+        assert rec.name == name and rec.n_frames == frames and rec.gap_rows == gaps
+        assert rec.meta  # the info.json beside the compressed file is read
+
+
+def test_gzip_files_read_as_the_plain_ones(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    text = csv_text(rows=12, empty=(2, "hip"))
+    (tmp_path / "Plain-0.csv").write_text(text, encoding="utf-8")
+    (tmp_path / "Packed-0.csv.gz").write_bytes(gzip.compress(text.encode()))
+    (tmp_path / "Packed-0.info.json").write_text('{"scale": 1.0}', encoding="utf-8")
+    reg = RecordingRegistry(tmp_path)
+    assert reg.names == ("Packed-0", "Plain-0")
+    a, b = reg.load("Plain-0"), reg.load("Packed-0")
+    assert b.name == "Packed-0" and b.meta["scale"] == 1.0
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.valid, b.valid)
+    # a file that is not gzip, and one that inflates beyond the limit, are refused
+    (tmp_path / "Broken-0.csv.gz").write_bytes(b"not gzip at all")
+    with pytest.raises(RecordingFormatError, match="not a gzip file"):
+        reg.load("Broken-0")
+    monkeypatch.setattr("hrcsafe.human.vicon.MAX_FILE_BYTES", 2_000)
+    (tmp_path / "Bomb-0.csv.gz").write_bytes(gzip.compress(b"0" * 100_000))
+    with pytest.raises(RecordingFormatError, match="decompresses to more than 2000 bytes"):
+        reg.load("Bomb-0")
 
 
 def test_registry_from_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -157,7 +157,10 @@ def test_barrier_row_binds_when_the_person_is_close(ur5: RobotModel) -> None:
     moving = _moving(near, np.array([0.0, -1.0, 0.0]))
     qd = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     out = c.step(0.0, q0, qd, moving)
-    assert len(out.rows) == 1 and out.rows[0].n == 6
+    rows = out.rows[0]
+    # one row per link toward its closest capsule, then the other body parts near it
+    assert len(out.rows) == 1 and rows.n > 6 and rows.links[:6].tolist() == list(range(6))
+    assert all(":" in nm.split("barrier:", 1)[1] for nm in rows.names[6:])
     assert out.mode in ("qp", "fallback")
     if out.mode == "qp":
         assert out.solution is not None and out.solution.active_rows.any()

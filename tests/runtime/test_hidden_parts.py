@@ -369,12 +369,10 @@ def test_a_hidden_wrist_next_to_the_tool_makes_the_robot_fall_back(
     if barrier == "paper":
         np.testing.assert_array_equal(cmd.qdd, 0.0)  # at rest, the paper's fallback holds it
     else:
-        # the graded fallback moves the tool away: every barrier row less violated than at rest
+        # the graded fallback holds it too: no link starts to approach (derivations 2d: it
+        # stops approaches, it does not restore margins)
         assert cmd.reason.endswith(": graded")
-        r = cmd.rows[0]
-        gap_now, gap_cmd = -r.upper, r.A @ cmd.qdd - r.upper
-        worst = int(np.argmin(r.h))
-        assert gap_cmd[worst] < gap_now[worst] - 1e-3
+        np.testing.assert_allclose(cmd.qdd, 0.0, atol=1e-9)
 
 
 def test_a_float32_bounded_state_keeps_its_inflation_in_the_filter(

@@ -10,6 +10,9 @@ import pytest
 from hrcsafe.sim.campaign import AROUND_TAIL_S, RunRecord, aggregate, make_variant
 from hrcsafe.sim.scenario import load_scenario, parse_scenario
 
+#: A variant of seed 0 whose person walks up (``drawn["walks_in"]``).
+WALKS_UP = 46
+
 
 @pytest.fixture(scope="module")
 def variants():
@@ -29,26 +32,51 @@ def test_people_stand_all_around_and_reach_every_link(variants) -> None:
     az = np.array([d["azimuth_deg"] for _, d in vs])
     counts, _ = np.histogram(az, bins=4, range=(-180, 180))
     assert (counts > 0).all()  # every quadrant around the point reached for
-    links = {d["link"] for _, d in vs}
+    scripted = [d for sc, d in vs if sc.human.kind == "scripted"]
+    recorded = [d for sc, d in vs if sc.human.kind == "vicon"]
+    assert len(recorded) >= 5 and len(scripted) >= 20
+    links = {d["link"] for d in scripted}
     assert len(links) >= 5
-    speeds = [d["peak_hand_speed"] for _, d in vs]
+    speeds = [d["peak_hand_speed"] for d in scripted]
     assert min(speeds) >= 0.4 and max(speeds) <= 2.0 and max(speeds) > 1.6
-    for sc, _ in vs:
-        pel = np.asarray(sc.human.pelvis_xyz)
-        assert math.hypot(pel[0], pel[1]) > 0.45  # nobody inside the robot's base
+    for _, d in vs:
+        assert math.hypot(*d["stands_at_xy"]) > 0.45  # nobody inside the robot's base
+    # most walk away, at walking speeds up to 2.0 m/s (walking up needs time before the
+    # reach: 12 of the first 300 variants, none of these 40; see the variant below)
+    assert 20 <= sum("person_left_s" in d for _, d in vs) < 40
+    for sc, d in vs:
+        walk = sc.human.walk
+        assert all(w.speed is None or 1.0 <= w.speed <= 2.0 for w in walk)
+        if "person_left_s" in d:  # gone from the robot's reach (the base is at the origin)
+            ref = sc.human.pelvis_xyz if sc.human.kind == "scripted" else sc.human.offset_xyz
+            gone = np.asarray(d["stands_at_xy"]) + np.subtract(walk[-1].xy, ref[:2])
+            assert math.hypot(*gone) >= 2.0 - 1e-9
+
+
+def test_a_person_who_walks_up_comes_from_afar_and_arrives_before_the_reach() -> None:
+    sc, d = make_variant(load_scenario("around"), 0, WALKS_UP)
+    assert d["walks_in"]
+    walk = sc.human.walk
+    start, here = np.asarray(walk[0].xy), np.asarray(walk[1].xy)
+    assert np.linalg.norm(start - here) >= 1.5 - 1e-9
+    ref = sc.human.pelvis_xyz if sc.human.kind == "scripted" else sc.human.offset_xyz
+    np.testing.assert_allclose(here, ref[:2], atol=1e-12)
+    arrive = walk[0].wait_s + 15 / 8 * float(np.linalg.norm(start - here)) / walk[1].speed
+    assert arrive <= d["acts_at_s"] + 1e-9
 
 
 def test_every_run_lasts_until_the_task_can_be_done_after_the_person_left(variants) -> None:
     base, vs = variants
     for sc, d in vs:
-        assert sc.duration_s >= d["person_done_s"] + 3.9 + AROUND_TAIL_S - 1e-9
+        end = d.get("person_left_s", d["person_done_s"])
+        assert sc.duration_s >= end + 3.9 + AROUND_TAIL_S - 1e-9
         assert sc.duration_s >= base.duration_s
 
 
 def test_the_cameras_look_at_the_person_from_the_front(variants) -> None:
     _, vs = variants
-    for sc, _ in vs:
-        pel = np.asarray(sc.human.pelvis_xyz)
+    for sc, d in vs:
+        pel = np.array([*d["stands_at_xy"], 0.0])
         for cam in sc.tracking.cameras:
             eye, target = np.asarray(cam.eye), np.asarray(cam.target)
             np.testing.assert_allclose(target[:2], pel[:2], atol=1e-12)
@@ -69,7 +97,7 @@ def test_the_report_breaks_runs_down_per_link_and_counts_the_people_who_left() -
                                  (0, 0, True, "wrist_1"))
     ]  # fmt: skip
     recs = [
-        RunRecord(k, "", {"person_done_s": 3.0} if k < 2 else {}, {"cbf": s})
+        RunRecord(k, "", {"person_left_s": 3.0} if k < 2 else {}, {"cbf": s})
         for k, s in enumerate(summaries)
     ]
     out = aggregate(recs, ["cbf"])["cbf"]
@@ -81,11 +109,11 @@ def test_the_report_breaks_runs_down_per_link_and_counts_the_people_who_left() -
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("index", [20, 37])
+@pytest.mark.parametrize("index", [26])
 def test_the_braking_check_keeps_reaches_for_the_arm_from_being_hit(index: int) -> None:
-    """Two ``around`` variants (reaches for the forearm at 1.1-1.5 m/s, with the right hand from
-    the robot's front left, with the left hand from its front right) in which the barrier alone
-    lets the arm move into the hand: with the braking check on, no contact is robot-caused."""
+    """An ``around`` variant of seed 0 (a person walks up behind the robot's left and reaches
+    for the shoulder at 1.9 m/s) in which the default preset lets the shoulder move into the
+    hand: with the braking check on, no contact is robot-caused."""
     import copy
 
     from hrcsafe.sim.loop import simulate

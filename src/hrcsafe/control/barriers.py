@@ -38,6 +38,12 @@ Several people: a :class:`~hrcsafe.human.state.HumanState` may stack the joints 
 (``P * J`` joints, each person's in skeleton order).  Eq. 8 then takes the closest capsule over
 everybody's capsules (capsule index ``12 p + c`` for capsule ``c`` of person ``p``), and there is
 still one row per link.
+
+Body parts (``parts = True``, the default preset): one row per link toward its closest capsule
+(eq. 8) is blind to every other body part, so a link that moves away from the torso may move
+into the hand beside it.  With ``parts`` each link also gets a row toward the closest capsule of
+every other body part (:data:`BODY_PARTS`, per person) within :data:`PART_ROW_RANGE` of its
+margin; the rows of the closest capsules come first, one per link, in link order.
 """
 
 from __future__ import annotations
@@ -124,6 +130,18 @@ class Barrier(Protocol):
         ...
 
 
+#: The body parts of ``parts`` rows (capsule names of the skeleton).
+BODY_PARTS: dict[str, tuple[str, ...]] = {
+    "trunk": ("head", "torso"),
+    "left_arm": ("l_upper_arm", "l_forearm", "l_hand"),
+    "right_arm": ("r_upper_arm", "r_forearm", "r_hand"),
+    "legs": ("l_thigh", "l_shank", "r_thigh", "r_shank"),
+}
+#: A body part's row is kept when its :math:`h` is at most this [m] (farther, no row it could
+#: give binds before the part comes closer).
+PART_ROW_RANGE = 0.3
+
+
 class CapsuleBarrier:
     """One barrier row per barrier link of a robot, against the capsules of the human.
 
@@ -147,6 +165,8 @@ class CapsuleBarrier:
     horizon : float
         With ``sliding``, a closest point at the end of an axis that starts sliding within
         ``horizon`` [s] counts as sliding (the optimizer period); ``>= 0``.
+    parts : bool
+        Also a row per link toward each other body part within reach (module docstring).
     """
 
     name = "capsules"
@@ -159,6 +179,7 @@ class CapsuleBarrier:
         control_point: str = "closest",
         sliding: bool = True,
         horizon: float = 0.002,
+        parts: bool = False,
     ) -> None:
         if control_point not in ("midpoint", "closest"):
             raise ValueError(f"control_point must be 'midpoint' or 'closest', not {control_point}")
@@ -177,6 +198,14 @@ class CapsuleBarrier:
         self._r_robot = robot.capsules.radius
         # capsule tables of 1, 2, ... stacked people: (proximal, distal, radius)
         self._people: dict[int, tuple[IntArray, IntArray, FloatArray]] = {}
+        names = skeleton.capsule_names
+        self.parts: tuple[tuple[str, IntArray], ...] = ()
+        if parts:
+            self.parts = tuple(
+                (part, np.array([names.index(c) for c in caps], dtype=np.int64))
+                for part, caps in BODY_PARTS.items()
+                if all(c in names for c in caps)
+            )
 
     #: the formulation (set by the subclasses): ``_kernels.FORM_*``
     formulation: int
@@ -215,17 +244,45 @@ class CapsuleBarrier:
 
     def rows(self, kin: RobotKinematics, human: HumanState) -> BarrierRows:
         """Rows for the robot state ``kin`` and a valid, finite human state (one person, or
-        several stacked; see the module docstring).
+        several stacked; with ``parts`` also the body parts' rows; see the module docstring).
 
         Raises
         ------
         GeometryError
             When a robot capsule or a valid human capsule has non-finite coordinates.
         """
-        links = self.links
-        n, nv = links.shape[0], kin.qd.shape[0]
         prox, dist, r_human = self.capsule_tables(human.positions.shape[0])
         r_human = inflated_radii(r_human, prox, dist, human)
+        base = self._kernel_rows(kin, human, prox, dist, r_human, self.row_names)
+        if not self.parts or not base.n:
+            return base
+        blocks = [base]
+        n_caps = self.skeleton.n_capsules
+        for person in range(prox.shape[0] // n_caps):
+            for part, caps in self.parts:
+                g = caps + person * n_caps
+                names = tuple(f"{nm}:{part}" for nm in self.row_names)
+                rows = self._kernel_rows(kin, human, prox[g], dist[g], r_human[g], names)
+                if not rows.n:
+                    continue
+                keep = (rows.h <= PART_ROW_RANGE) & ~np.isin(base.human_capsule, g)
+                if keep.any():
+                    blocks.append(_take(rows, keep, g))
+        return blocks[0] if len(blocks) == 1 else _concatenate(blocks)
+
+    def _kernel_rows(
+        self,
+        kin: RobotKinematics,
+        human: HumanState,
+        prox: IntArray,
+        dist: IntArray,
+        r_human: FloatArray,
+        names: tuple[str, ...],
+    ) -> BarrierRows:
+        """One row per link toward its closest capsule among ``prox``, ``dist``, ``r_human``
+        (the kernel)."""
+        links = self.links
+        n, nv = links.shape[0], kin.qd.shape[0]
         empty = np.empty
         A, upper = empty((n, nv)), empty(n)
         h, hd, barrier = empty(n), empty(n), empty(n)
@@ -271,11 +328,50 @@ class CapsuleBarrier:
             # human_point, violated, n_violated, ds, names
             return BarrierRows(
                 links, A, upper, h, hd, barrier, human_capsule, control_point, human_point,
-                violated, status, self.ds, self.row_names,
+                violated, status, self.ds, names,
             )  # fmt: skip
         if status == _kernels.ROWS_NO_HUMAN:
             return self.empty(nv)
         raise GeometryError("barrier rows: non-finite robot or human capsule coordinates")
+
+
+def _take(rows: BarrierRows, keep: BoolArray, capsules: IntArray) -> BarrierRows:
+    """The rows ``keep`` of ``rows``, their human capsules mapped through ``capsules``."""
+    return BarrierRows(
+        rows.links[keep],
+        rows.A[keep],
+        rows.upper[keep],
+        rows.h[keep],
+        rows.hd[keep],
+        rows.barrier[keep],
+        capsules[rows.human_capsule[keep]],
+        rows.control_point[keep],
+        rows.human_point[keep],
+        rows.violated[keep],
+        int(rows.violated[keep].sum()),
+        rows.ds,
+        tuple(nm for nm, k in zip(rows.names, keep, strict=True) if k),
+    )
+
+
+def _concatenate(blocks: list[BarrierRows]) -> BarrierRows:
+    """The rows of ``blocks`` one after the other."""
+    cat = np.concatenate
+    return BarrierRows(
+        cat([b.links for b in blocks]),
+        cat([b.A for b in blocks]),
+        cat([b.upper for b in blocks]),
+        cat([b.h for b in blocks]),
+        cat([b.hd for b in blocks]),
+        cat([b.barrier for b in blocks]),
+        cat([b.human_capsule for b in blocks]),
+        cat([b.control_point for b in blocks]),
+        cat([b.human_point for b in blocks]),
+        cat([b.violated for b in blocks]),
+        sum(b.n_violated for b in blocks),
+        blocks[0].ds,
+        tuple(nm for b in blocks for nm in b.names),
+    )
 
 
 class PaperBarrier(CapsuleBarrier):
@@ -335,8 +431,9 @@ class ExponentialBarrier(CapsuleBarrier):
         control_point: str = "closest",
         sliding: bool = True,
         horizon: float = 0.002,
+        parts: bool = False,
     ) -> None:
-        super().__init__(robot, skeleton, ds, control_point, sliding, horizon)
+        super().__init__(robot, skeleton, ds, control_point, sliding, horizon, parts)
         self.formulation = _kernels.FORM_EXPONENTIAL
         self.params = _kernels.BarrierParams(
             self.ds, k0=float(k0), k1=float(k1), horizon=self.horizon
@@ -389,6 +486,7 @@ class SeparationBarrier(CapsuleBarrier):
         control_point: str = "closest",
         sliding: bool = True,
         horizon: float = 0.002,
+        parts: bool = False,
     ) -> None:
         for name, value, lo in (
             ("human_speed", human_speed, 0.0),
@@ -402,7 +500,7 @@ class SeparationBarrier(CapsuleBarrier):
             raise ValueError(
                 f"deceleration must be a finite number > 0 [m/s^2], not {deceleration}"
             )
-        super().__init__(robot, skeleton, ds, control_point, sliding, horizon)
+        super().__init__(robot, skeleton, ds, control_point, sliding, horizon, parts)
         self.formulation = _kernels.FORM_SEPARATION
         self.row_names = tuple(f"separation:{robot.capsules.names[i]}" for i in self.links)
         self.params = _kernels.BarrierParams(
@@ -428,22 +526,30 @@ def barriers_from_settings(
     :func:`barrier_from_settings`, and with ``separation`` the :class:`SeparationBarrier`."""
     out: list[CapsuleBarrier] = [barrier_from_settings(robot, skeleton, settings)]
     if settings.separation:
-        s = settings
-        out.append(
-            SeparationBarrier(
-                robot,
-                skeleton,
-                s.ds,
-                s.human_speed,
-                s.reaction_time,
-                s.approach_deceleration,
-                s.qp_dt,
-                SEPARATION_JOINT_SHARE * s.alpha,
-                s.control_point,
-                horizon=s.qp_dt,
-            )
-        )
+        out.append(separation_from_settings(robot, skeleton, settings))
     return out
+
+
+def separation_from_settings(
+    robot: RobotModel, skeleton: Skeleton, settings: ControllerSettings
+) -> SeparationBarrier:
+    """The :class:`SeparationBarrier` of a :class:`~hrcsafe.settings.ControllerSettings`
+    (``human_speed``, ``reaction_time``, ``approach_deceleration``, ``ds``, the optimizer
+    step; also the rows of the graded fallback)."""
+    s = settings
+    return SeparationBarrier(
+        robot,
+        skeleton,
+        s.ds,
+        s.human_speed,
+        s.reaction_time,
+        s.approach_deceleration,
+        s.qp_dt,
+        SEPARATION_JOINT_SHARE * s.alpha,
+        s.control_point,
+        horizon=s.qp_dt,
+        parts=s.body_parts,
+    )
 
 
 def barrier_from_settings(
@@ -454,4 +560,6 @@ def barrier_from_settings(
     s = settings
     if s.barrier == "paper":
         return PaperBarrier(robot, skeleton, s.ds, s.gamma, s.a_e, s.b_e, s.control_point)
-    return ExponentialBarrier(robot, skeleton, s.ds, s.k0, s.k1, s.control_point)
+    return ExponentialBarrier(
+        robot, skeleton, s.ds, s.k0, s.k1, s.control_point, parts=s.body_parts
+    )

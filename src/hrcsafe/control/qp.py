@@ -147,53 +147,79 @@ def assemble(
 
 #: Weight of the graded QP's pull toward braking, against its slack weights (derivations 2d).
 GRADED_BRAKE_WEIGHT = 1.0
-#: Scale and distance floor [m] of the graded QP's slack weights.
-GRADED_ROW_WEIGHT, GRADED_DISTANCE_FLOOR = 1e2, 0.02
+#: Weight of the graded QP's slacks (per (rad/s^2)^2 of a normalised row's violation).
+GRADED_ROW_WEIGHT = 1e4
 #: Rows whose coefficients are below this fraction of the largest row's are left out of the
 #: graded QP (no joint acceleration moves them: a link the joints barely move).
 GRADED_MIN_ROW_NORM = 1e-6
 
 
-def graded_problem(problem: QPProblem, h: FloatArray, brake_qdd: FloatArray) -> QPProblem:
-    r"""The QP that grades an infeasible problem (``docs/derivations.md`` section 2d).
+def graded_problem(
+    problem: QPProblem,
+    approach: tuple[FloatArray, FloatArray, FloatArray],
+    qd: FloatArray,
+    brake_qdd: FloatArray,
+    step: float,
+    deceleration: FloatArray,
+    row_names: Sequence[str] = (),
+) -> QPProblem:
+    r"""The QP that answers an infeasible problem (``docs/derivations.md`` section 2d): stop
+    every link's approach toward the person as fast as the bounds allow, brake the rest.
 
-    Every row, normalised (:math:`\hat A_k = A_k/\|A_k\|`, so that its slack is in the units
-    of :math:`\ddot q`), gets a slack :math:`s_k \ge 0` whose cost grows as its link comes
-    closer, and the joint accelerations are pulled toward braking:
+    ``approach`` holds the separation rows of the same state (section 2c: ``A``, ``upper``
+    and :math:`u_{max}`, one row per link), :math:`-\Delta t\,n^TJ_p\ddot q \le u_{max} - u
+    + \Delta t\,n^T\dot J_p\dot q`, whose left side is the link's approach speed after the
+    step minus the one now.  Each is relaxed to what decelerating the approach at the link's
+    ``deceleration`` :math:`a_k` [m/s^2] reaches, :math:`u' \le \max(u_{max}, u - a_k\Delta
+    t)`, normalised, given a slack :math:`s_k \ge 0`, and the joint accelerations are pulled
+    toward braking:
 
     .. math::
-       \min_{\ddot q, s}\; \tfrac{w_b}{2}\|\ddot q - \ddot q_{brake}\|^2
-       + \tfrac12\sum_k \frac{W}{(\max(h_k, 0) + \epsilon)^2} s_k^2
-       \quad\text{s.t.}\quad \hat A\ddot q - s \le \hat u,\; s \ge 0,\; lb \le \ddot q \le ub
+       \min_{\ddot q, s}\; 	frac{w_b}{2}\|\ddot q - \ddot q_{brake}\|^2
+       + 	frac{W}{2}\|s\|^2
+       \quad	ext{s.t.}\quad \hat A\ddot q - s \le \hat u,\; s \ge 0,\; lb \le \ddot q \le ub
 
-    with :data:`GRADED_BRAKE_WEIGHT`, :data:`GRADED_ROW_WEIGHT` and
-    :data:`GRADED_DISTANCE_FLOOR`; rows no joint moves (:data:`GRADED_MIN_ROW_NORM`) are left
-    out.  The rows are met where the bounds allow; where they cannot all be, the violation is
-    spent on the links farthest away first, and what freedom is left brakes.  Variables
-    ``x = (qdd, s)``; ``row_names`` are the rows kept.
+    (:data:`GRADED_BRAKE_WEIGHT`, :data:`GRADED_ROW_WEIGHT`).  No row asks a link to move
+    away (an escape of one link is an approach of another: the barrier rows, which restore
+    a violated margin, are left out here), none lets a link approach faster than it does now,
+    and the joints brake wherever the rows leave them free.  Rows no joint moves
+    (:data:`GRADED_MIN_ROW_NORM`) are left out.  Variables ``x = (qdd, s)``.
 
     Parameters
     ----------
     problem : QPProblem
-        The infeasible problem (its cost is dropped).
-    h : FloatArray, shape (m,)
-        Each row's barrier distance :math:`h_k` [m] (the danger order).
+        The infeasible problem (its bounds are kept; its cost and rows are dropped).
+    approach : tuple of FloatArray
+        ``(A, upper, u_max)`` of the separation rows, shapes (m, n), (m,), (m,).
+    qd : FloatArray, shape (n,)
+        Joint velocities [rad/s].
     brake_qdd : FloatArray, shape (n,)
         The braking acceleration the remaining freedom is pulled to [rad/s^2].
+    step : float
+        :math:`\Delta t` of the separation rows [s].
+    deceleration : FloatArray, shape (m,)
+        :math:`a_k` [m/s^2].
+    row_names : sequence of str
+        The separation rows' names (``"graded:<k>"`` without).
     """
     n = problem.n
-    norms = np.sqrt(np.einsum("ij,ij->i", problem.A, problem.A))
+    A_s, upper_s, u_max = approach
+    u = (A_s @ qd) / step  # approach speed now [m/s]
+    relaxed = upper_s + np.maximum(0.0, u - deceleration * step - u_max)
+    norms = np.sqrt(np.einsum("ij,ij->i", A_s, A_s))
     keep = norms > GRADED_MIN_ROW_NORM * max(float(norms.max(initial=0.0)), 1e-300)
-    A_hat = problem.A[keep] / norms[keep, None]
-    u_hat = problem.upper[keep] / norms[keep]
+    A_hat = A_s[keep] / norms[keep, None]
+    u_hat = relaxed[keep] / norms[keep]
     m = int(A_hat.shape[0])
-    w = GRADED_ROW_WEIGHT / (np.maximum(h[keep], 0.0) + GRADED_DISTANCE_FLOOR) ** 2
     H = np.zeros((n + m, n + m))
     H[:n, :n] = GRADED_BRAKE_WEIGHT * np.eye(n)
-    H[n:, n:] = np.diag(w)
+    H[n:, n:] = GRADED_ROW_WEIGHT * np.eye(m)
     f = np.concatenate([-GRADED_BRAKE_WEIGHT * brake_qdd, np.zeros(m)])
     A = np.hstack([A_hat, -np.eye(m)])
-    lb = np.concatenate([problem.lb, np.zeros(m)])
-    ub = np.concatenate([problem.ub, np.full(m, 1e30)])  # DAQP: 1e30 is unbounded
-    names = tuple(nm for nm, k in zip(problem.row_names, keep, strict=True) if k)
+    lb = np.concatenate([problem.lb[:n], np.zeros(m)])
+    ub = np.concatenate([problem.ub[:n], np.full(m, 1e30)])  # DAQP: 1e30 is unbounded
+    names = tuple(
+        f"graded:{row_names[int(k)]}" if len(row_names) == len(keep) else f"graded:{int(k)}"
+        for k in np.flatnonzero(keep)
+    )
     return QPProblem(H, f, lb, ub, A, u_hat, names)

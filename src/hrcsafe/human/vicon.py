@@ -1,4 +1,4 @@
-"""Reader for the Vicon recordings of human-robot collaboration (``shared/data/vicon-hrc``).
+"""Reader for the Vicon recordings of human-robot collaboration (they ship in the package).
 
 File layout (Vicon Nexus export, see the data set's README.md): an optional UTF-8 byte-order
 mark; line 1 ``Objects``; line 2 the frame rate [Hz]; line 3 the segment names, each spanning 6
@@ -89,9 +89,10 @@ Finding the data (:func:`find_data_dir`)
 ----------------------------------------
 In this order: an explicit directory; the environment variable ``HRCSAFE_DATA_DIR`` (the
 recordings directory itself, or a directory holding ``vicon-hrc``; it must exist);
-``../shared/data/vicon-hrc`` relative to the working directory; then, relative to the repository
-holding this package (``src/hrcsafe/human/vicon.py`` -> repository root),
-``shared/data/vicon-hrc`` and ``../shared/data/vicon-hrc``.
+the recordings that ship with the package (``hrcsafe/human/data/vicon-hrc``: the eight
+recordings of the data set, gzip-compressed, with its MIT licence and README).  A recording
+file is ``<name>.csv`` or ``<name>.csv.gz`` (read through a size limit on the decompressed
+text too).
 """
 
 from __future__ import annotations
@@ -100,8 +101,10 @@ import json
 import math
 import os
 import re
+import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Literal
@@ -113,6 +116,7 @@ from hrcsafe.config import MAX_SETTINGS_FILE_BYTES, read_limited
 from hrcsafe.errors import ConfigError, RecordingFormatError
 from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.motion import SampledMotion
+from hrcsafe.human.scripted import min_jerk
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 
 FloatArray = NDArray[np.float64]
@@ -167,7 +171,8 @@ JOINT_SEGMENTS: Mapping[str, str] = MappingProxyType(
 HAND_TIP_OFFSET = 0.08
 #: Environment variable naming the recordings directory.
 DATA_DIR_ENV = "HRCSAFE_DATA_DIR"
-_DATA_SUBDIR = Path("shared") / "data" / "vicon-hrc"
+#: The recordings shipped with the package (MIT licence: ``LICENSE`` there).
+PACKAGED_DATA = "human/data/vicon-hrc"
 _COLUMNS = ("RX", "RY", "RZ", "TX", "TY", "TZ")
 _UNITS = ("rad", "rad", "rad", "mm", "mm", "mm")
 
@@ -337,6 +342,65 @@ class ViconRecording:
             time_offset + times / speed, p, valid, self.skeleton, smoothing=smoothing
         )
 
+    def clip(
+        self,
+        start_s: float,
+        end_s: float,
+        offset: RigidTransform | None = None,
+        speed: float = 1.0,
+        smoothing: float | Literal["gcv"] | None = None,
+        loop_until_s: float | None = None,
+        blend_s: float = 0.5,
+    ) -> SampledMotion:
+        r"""The part ``start_s`` .. ``end_s`` [s] of the recording, played from ``t = 0``,
+        once or over and over.
+
+        Played once, the person holds the last pose after ``end_s``.  Looped (``loop_until_s``
+        [s] of motion time), repetition :math:`r` starts at :math:`r C` (recording time),
+        :math:`C = P - b`, :math:`P` = ``end_s - start_s``, :math:`b` = ``blend_s``; where two
+        repetitions overlap the joints blend along the minimum-jerk step
+        :math:`\sigma(u) = 10u^3 - 15u^4 + 6u^5`,
+        :math:`x = (1 - \sigma) x_{end} + \sigma x_{start}` (a joint is valid there where both
+        are).  The motion is sampled at the recording's rate from the fitted recording and
+        interpolated.
+
+        Raises
+        ------
+        ConfigError
+            For a window outside the recording or shorter than twice the blend.
+        """
+        if not (0.0 <= start_s < end_s <= self.duration + 1e-9):
+            raise ConfigError(
+                "end_s", end_s, f"start_s < end_s <= the recording's {self.duration:.2f} s"
+            )
+        full = self.motion(offset, 0.0, 1.0, smoothing)
+        dt = 1.0 / self.rate_hz
+        period = end_s - start_s
+        if loop_until_s is None:
+            u = np.arange(0.0, period + 0.5 * dt, dt)
+            pos, valid = full.joint_positions_many(start_s + u)
+            return SampledMotion(u / speed, pos, valid, self.skeleton)
+        if not (0.0 < blend_s <= 0.5 * period):
+            raise ConfigError(
+                "loop_blend_s", blend_s, f"a blend > 0 of at most half the loop ({period:.2f} s)"
+            )
+        cycle = period - blend_s
+        u = np.arange(0.0, max(loop_until_s * speed, period) + dt, dt)
+        rep = np.floor(u / cycle)
+        tau = start_s + (u - rep * cycle)  # the repetition that started last
+        pos, valid = full.joint_positions_many(tau)
+        prev = tau + cycle  # the one before it, still playing its end
+        overlap = (rep > 0) & (prev <= end_s)
+        if overlap.any():
+            p_old, v_old = full.joint_positions_many(prev[overlap])
+            sigma = min_jerk((tau[overlap] - start_s) / blend_s)[0][:, None, None]
+            new = pos[overlap]
+            pos[overlap] = np.where(
+                np.isfinite(p_old) & np.isfinite(new), (1.0 - sigma) * p_old + sigma * new, np.nan
+            )
+            valid[overlap] &= v_old
+        return SampledMotion(u / speed, pos, valid, self.skeleton)
+
 
 def _fail(path: Path, line: int, problem: str) -> RecordingFormatError:
     return RecordingFormatError(str(path), line, problem)
@@ -349,13 +413,22 @@ def _strip_trailing(cells: list[str]) -> list[str]:
 
 
 def _read_text(p: Path) -> str:
-    """The file as text: UTF-8, with or without the byte-order mark."""
+    """The file as text: UTF-8, with or without the byte-order mark (``.gz``: decompressed,
+    at most :data:`MAX_FILE_BYTES` of it)."""
     try:
         raw = read_limited(p, MAX_FILE_BYTES)
     except FileNotFoundError:
         raise _fail(p, 0, "file not found") from None
     except OSError as exc:
         raise _fail(p, 0, f"cannot read the file: {exc}") from None
+    if p.suffix == ".gz":
+        inflate = zlib.decompressobj(wbits=16 + zlib.MAX_WBITS)
+        try:
+            raw = inflate.decompress(raw, MAX_FILE_BYTES)
+        except zlib.error as exc:
+            raise _fail(p, 0, f"not a gzip file ({exc})") from None
+        if inflate.unconsumed_tail:
+            raise _fail(p, 0, f"decompresses to more than {MAX_FILE_BYTES} bytes")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -664,7 +737,7 @@ def read_vicon_csv(path: str | Path, skeleton: Skeleton | None = None) -> ViconR
         valid[:, h] = ok
 
     return ViconRecording(
-        name=p.stem,
+        name=_stem(p),
         path=p,
         rate_hz=rate,
         frames=frames,
@@ -746,7 +819,7 @@ def _check_meta(info: Path, meta: Any) -> None:
 
 
 def _read_meta(csv: Path) -> Mapping[str, Any]:
-    info = csv.with_name(csv.stem + ".info.json")
+    info = csv.with_name(_stem(csv) + ".info.json")
     if not info.is_file():
         return MappingProxyType({})
     try:
@@ -771,9 +844,18 @@ def _read_meta(csv: Path) -> Mapping[str, Any]:
 # --------------------------------------------------------------------------------------------
 
 
-def _candidates() -> list[Path]:
-    repo = Path(__file__).resolve().parents[3]
-    return [Path.cwd() / ".." / _DATA_SUBDIR, repo / _DATA_SUBDIR, repo.parent / _DATA_SUBDIR]
+def _stem(p: Path) -> str:
+    """A recording's name: its file name less ``.csv`` or ``.csv.gz``."""
+    name = p.name
+    for suffix in (".csv.gz", ".csv"):
+        if name.endswith(suffix):
+            return name[: -len(suffix)]
+    return p.stem
+
+
+def packaged_data_dir() -> Path:
+    """The directory of the recordings that ship with the package."""
+    return Path(str(resources.files("hrcsafe").joinpath(PACKAGED_DATA)))
 
 
 def find_data_dir(data_dir: str | Path | None = None) -> Path:
@@ -798,21 +880,20 @@ def find_data_dir(data_dir: str | Path | None = None) -> Path:
         if not d.is_dir():
             raise ConfigError(DATA_DIR_ENV, env, "an existing directory of Vicon recordings")
         return d.resolve()
-    tried = _candidates()
-    for d in tried:
-        if d.is_dir():
-            return d.resolve()
-    raise ConfigError(
-        "data_dir",
-        None,
-        f"a directory of Vicon recordings: set ${DATA_DIR_ENV} or pass data_dir (searched "
-        f"{', '.join(str(t) for t in tried)})",
-    )
+    d = packaged_data_dir()
+    if not d.is_dir():
+        raise ConfigError(
+            "data_dir",
+            None,
+            f"a directory of Vicon recordings: set ${DATA_DIR_ENV} or pass data_dir (the "
+            f"package's own copy, {d}, is missing: a broken installation)",
+        )
+    return d.resolve()
 
 
 @dataclass(frozen=True)
 class RecordingRegistry:
-    """The Vicon recordings (``*.csv``) found in one directory.
+    """The Vicon recordings (``*.csv``, ``*.csv.gz``) found in one directory.
 
     Attributes
     ----------
@@ -830,14 +911,17 @@ class RecordingRegistry:
     @property
     def names(self) -> tuple[str, ...]:
         """Recording names (file stems), sorted."""
-        return tuple(sorted(p.stem for p in self.root.glob("*.csv")))
+        files = [*self.root.glob("*.csv"), *self.root.glob("*.csv.gz")]
+        return tuple(sorted({_stem(p) for p in files}))
 
     def path(self, name: str) -> Path:
-        """The CSV file of recording ``name``; :class:`ConfigError` listing the known names."""
-        p = self.root / f"{name}.csv"
-        if not p.is_file():
-            raise ConfigError("recording", name, f"one of {', '.join(self.names)}")
-        return p
+        """The file of recording ``name`` (``.csv``, else ``.csv.gz``); :class:`ConfigError`
+        listing the known names."""
+        for suffix in (".csv", ".csv.gz"):
+            p = self.root / f"{name}{suffix}"
+            if p.is_file():
+                return p
+        raise ConfigError("recording", name, f"one of {', '.join(self.names)}")
 
     def load(self, name: str, skeleton: Skeleton | None = None) -> ViconRecording:
         """Read recording ``name`` (:func:`read_vicon_csv`)."""

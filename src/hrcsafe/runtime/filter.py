@@ -60,7 +60,13 @@ from hrcsafe.control._kernels import (
     bounded,
     human_check,
 )
-from hrcsafe.control.barriers import Barrier, BarrierRows
+from hrcsafe.control.barriers import (
+    Barrier,
+    BarrierRows,
+    CapsuleBarrier,
+    SeparationBarrier,
+    separation_from_settings,
+)
 from hrcsafe.control.braking import brake_acceleration, fallback_acceleration
 from hrcsafe.control.limits import JointLimit, JointLimits
 from hrcsafe.control.nominal import (
@@ -203,6 +209,11 @@ class SafetyFilter:
         self.robot = robot
         self.settings = settings
         self.barriers = tuple(barriers)
+        # the graded fallback's rows: the separation rows of the barriers' person
+        capsule = next((b for b in self.barriers if isinstance(b, CapsuleBarrier)), None)
+        self._approach: SeparationBarrier | None = (
+            None if capsule is None else separation_from_settings(robot, capsule.skeleton, settings)
+        )
         self.braking_check = braking_check
         self.braking_check_stops = 0
         self.beta = np.minimum(settings.beta, robot.qd_limit)
@@ -480,7 +491,7 @@ class SafetyFilter:
             # graded only for an infeasible QP: a solver that broke the contract is not asked
             # again (the paper's fallback brakes blind)
             if s.fallback == "graded" and problem.m and infeasible:
-                graded = self._graded(problem, rows, qd)
+                graded = self._graded(problem, rows, kin, human)
                 if graded is not None:
                     gp, gs = graded
                     self.graded_steps += 1
@@ -546,12 +557,39 @@ class SafetyFilter:
         return self._brake(t0, t, kin.qd, why, kin, cmd.nominal)
 
     def _graded(
-        self, problem: QPProblem, rows: tuple[BarrierRows, ...], qd: FloatArray
+        self,
+        problem: QPProblem,
+        rows: tuple[BarrierRows, ...],
+        kin: RobotKinematics,
+        human: HumanState,
     ) -> tuple[QPProblem, QPSolution] | None:
-        """The graded solution of an infeasible problem (:func:`graded_problem`), or ``None``
-        when it has none either or breaks the contract (the paper's fallback then)."""
-        h = np.concatenate([r.h for r in rows]) if len(rows) > 1 else rows[0].h
-        gp = graded_problem(problem, h, brake_acceleration(qd, self.settings))
+        """The graded solution of an infeasible problem (:func:`graded_problem`, on the
+        separation rows of this state), or ``None`` when it has none either or breaks the
+        contract (the paper's fallback then)."""
+        qd = kin.qd
+        sep = next(
+            (r for b, r in zip(self.barriers, rows, strict=True) if b.name == "separation"),
+            None,
+        )
+        approach = self._approach
+        if approach is None:
+            return None
+        if sep is None:
+            sep = approach.rows(kin, human)
+        if not sep.n:
+            return None
+        dt = approach.params.step
+        reach = np.abs(sep.A).sum(axis=1) / dt  # ||n^T J_p||_1 [m/rad]
+        decel = np.minimum(approach.params.deceleration, self.settings.alpha * reach)
+        gp = graded_problem(
+            problem,
+            (sep.A, sep.upper, sep.barrier),
+            qd,
+            brake_acceleration(qd, self.settings),
+            dt,
+            decel,
+            sep.names,
+        )
         gs = self.solver.solve(gp)
         n = qd.shape[0]
         if not (

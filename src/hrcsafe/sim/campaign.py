@@ -72,8 +72,16 @@ class RunRecord:
     fault: str = "none"
 
 
-def _vicon_placement(name: str, data_dir: Any, rng: np.random.Generator) -> dict[str, Any]:
-    """A ``[human]`` table placing a recording's person in front of the robot, facing it."""
+def _vicon_placement(
+    name: str,
+    data_dir: Any,
+    rng: np.random.Generator,
+    pelvis_xy: Any = None,
+    facing_yaw: float = math.pi,
+) -> dict[str, Any]:
+    """A ``[human]`` table placing a recording's person, facing ``facing_yaw`` [rad] (default:
+    the robot's -x, facing a robot in front of them) with the recording's mean pelvis at
+    ``pelvis_xy`` [m] (default: 0.95-1.15 m in front of the robot, +-0.2 m sideways)."""
     from hrcsafe.human.skeleton import default_skeleton
     from hrcsafe.human.vicon import RecordingRegistry
 
@@ -86,9 +94,12 @@ def _vicon_placement(name: str, data_dir: Any, rng: np.random.Generator) -> dict
     left = np.mean(p[ok, ls] - p[ok, rs], axis=0)
     forward = np.cross(left, [0.0, 0.0, 1.0])
     yaw_forward = math.atan2(forward[1], forward[0])
-    yaw = math.pi - yaw_forward  # turn the person's forward onto -x (facing the robot)
+    yaw = facing_yaw - yaw_forward  # turn the person's forward onto the facing direction
     c, s = math.cos(yaw), math.sin(yaw)
-    target = np.array([rng.uniform(0.95, 1.15), rng.uniform(-0.2, 0.2), 0.2])
+    if pelvis_xy is None:
+        target = np.array([rng.uniform(0.95, 1.15), rng.uniform(-0.2, 0.2), 0.2])
+    else:
+        target = np.array([float(pelvis_xy[0]), float(pelvis_xy[1]), 0.2])
     rotated = np.array([c * pelvis[0] - s * pelvis[1], s * pelvis[0] + c * pelvis[1], pelvis[2]])
     offset = target - rotated
     speed = float(rng.uniform(0.8, 1.2))
@@ -106,11 +117,29 @@ def _vicon_placement(name: str, data_dir: Any, rng: np.random.Generator) -> dict
 # ------------------------------------------------------------------------ the ``around`` family
 
 #: How long the person of an ``around`` variant stays away after the reach at least [s]: the
-#: run lasts until the task could be done at nominal speed after the person left, plus 1 s.
+#: run lasts until the robot could finish its task at nominal speed after the person left (or,
+#: for a person who stays, after the person's motion ended), plus 1 s.
 AROUND_TAIL_S = 1.0
-#: The robot's capsules a person of the ``around`` family reaches for, and how far beyond the
-#: capsule's surface the hand's target lies (on the robot's way) [m].
+#: How far beyond a capsule's surface the hand's target lies (on the robot's way) [m].
 AROUND_TARGET_GAP_M = (0.0, 0.05)
+#: Shares of the ``around`` family's people: recorded (the others scripted), walking up to
+#: where they act, walking away afterwards (the others stay).
+AROUND_RECORDED = 0.25
+AROUND_WALK_IN = 0.5
+AROUND_LEAVE = 0.8
+#: Peak walking speed [m/s] of the ``around`` family's people (ISO 13855: 1.6 m/s walking,
+#: 2.0 m/s for the body near a machine).
+AROUND_WALK_SPEED = (1.0, 2.0)
+#: How far a walking person of the ``around`` family comes from / goes to [m] (from where
+#: they act), and the least distance from the robot's base of where they go [m].
+AROUND_WALK_LENGTH = (1.5, 2.2)
+AROUND_EXIT_RADIUS = 2.0
+#: A recorded person of the ``around`` family: distance of the pelvis from the robot's base
+#: axis [m], heading off facing the base [deg], length of the recording's part played
+#: [s, recording time].
+AROUND_RECORDED_RADIUS = (0.55, 0.9)
+AROUND_RECORDED_HEADING_DEG = 60.0
+AROUND_CLIP_S = (4.0, 8.0)
 
 
 def _path_configurations(base: Scenario, n: int = 25) -> tuple[Any, Any, list[Any]]:
@@ -131,15 +160,22 @@ def _path_configurations(base: Scenario, n: int = 25) -> tuple[Any, Any, list[An
     return robot, path, qs
 
 
+def _path_configurations_cached(base: Scenario) -> tuple[Any, Any, list[Any]]:
+    """:func:`_path_configurations` of ``base``, computed once per process."""
+    cache = _AROUND_CACHE.setdefault(base.name, {})
+    if "path" not in cache:
+        cache["path"] = _path_configurations(base)
+    path: tuple[Any, Any, list[Any]] = cache["path"]
+    return path
+
+
 def _around_person(
-    base: Scenario, rng: np.random.Generator, cache: dict[str, Any]
+    base: Scenario, rng: np.random.Generator
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """A scripted person anywhere around the robot reaching with either hand for a point of
     any robot link at the time the link is there on its nominal path: ``(human table,
     drawn)``."""
-    if "path" not in cache:
-        cache["path"] = _path_configurations(base)
-    robot, path, qs = cache["path"]
+    robot, path, qs = _path_configurations_cached(base)
     k = int(rng.integers(len(qs)))
     tau = path.duration * k / (len(qs) - 1)
     a, b = robot.capsules_at(qs[k])
@@ -179,8 +215,120 @@ def _around_person(
         "hand": hand,
         "link": robot.capsules.names[link],
         "azimuth_deg": round(math.degrees(phi), 1),
+        "acts_at_s": start,
+        "stands_at_xy": [float(pelvis[0]), float(pelvis[1])],
     }
     return human, drawn
+
+
+def _around_recorded(
+    base: Scenario, rng: np.random.Generator, data_dir: Any
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A recorded person at a random place around the robot (pelvis 0.55-0.9 m from the
+    base's axis) and heading (up to 60 degrees off facing the base), playing 4-8 s of a
+    recording: ``(human table, drawn)``."""
+    from hrcsafe.human.vicon import RecordingRegistry
+
+    registry = RecordingRegistry.discover(data_dir)
+    names = registry.names
+    name = str(names[int(rng.integers(len(names)))])
+    phi = rng.uniform(-math.pi, math.pi)
+    r = rng.uniform(*AROUND_RECORDED_RADIUS)
+    pelvis = np.array([r * math.cos(phi), r * math.sin(phi), 0.0])
+    facing = phi + math.pi + math.radians(rng.uniform(-1.0, 1.0) * AROUND_RECORDED_HEADING_DEG)
+    world = base.robot.base.apply(pelvis)
+    world_yaw = facing + math.atan2(base.robot.base.rotation[1, 0], base.robot.base.rotation[0, 0])
+    human = _vicon_placement(name, data_dir, rng, world[:2], world_yaw)
+    duration = registry.load(name).duration
+    clip = float(rng.uniform(*AROUND_CLIP_S))
+    start = float(rng.uniform(0.0, max(0.0, duration - clip)))
+    human["start_s"] = start
+    human["end_s"] = min(duration, start + clip)
+    drawn = {
+        "recording": name,
+        "human_speed_scale": human["speed"],
+        "azimuth_deg": round(math.degrees(phi), 1),
+        "acts_at_s": float(rng.uniform(1.0, 3.0)),
+        "stands_at_xy": [float(pelvis[0]), float(pelvis[1])],
+    }
+    return human, drawn
+
+
+def _away(base: Scenario, ref: list[float], where: Any, rng: np.random.Generator) -> list[float]:
+    """A floor point (world frame) for reference point ``ref`` that puts a person standing at
+    ``where`` (robot frame) 1.5-2.2 m away, outward +-60 degrees, at least 2 m from the base."""
+    where = np.asarray(where, dtype=float)[:2]
+    outward = math.atan2(where[1], where[0])
+    length = float(rng.uniform(*AROUND_WALK_LENGTH))
+    for _ in range(20):
+        ang = outward + math.radians(rng.uniform(-60.0, 60.0))
+        delta = length * np.array([math.cos(ang), math.sin(ang), 0.0])
+        if float(np.linalg.norm(where + delta[:2])) >= AROUND_EXIT_RADIUS:
+            break
+        length += 0.2
+    world = base.robot.base.apply_vector(delta)
+    return [ref[0] + float(world[0]), ref[1] + float(world[1])]
+
+
+def _reference(human: dict[str, Any]) -> list[float]:
+    """The floor point a walk moves: a scripted person's pelvis, a recording's origin."""
+    key = "pelvis_xyz" if human["kind"] == "scripted" else "offset_xyz"
+    return [float(x) for x in human[key][:2]]
+
+
+def _around_walk_in(
+    base: Scenario, human: dict[str, Any], where: Any, rng: np.random.Generator, acts_at: float
+) -> tuple[list[dict[str, Any]], float]:
+    """The first ``[[human.walk]]`` rows of an ``around`` person who acts at ``acts_at`` [s]
+    standing at ``where`` (x, y) [m, robot frame]: half of them walk up from 1.5-2.2 m away at
+    1.0-2.0 m/s and arrive 0-0.5 s before they act, which is later when the walk takes longer;
+    and when they act [s]."""
+    here = _reference(human)
+    if rng.uniform() >= AROUND_WALK_IN:
+        return [{"xy": here, "wait_s": 0.0}], acts_at
+    start = _away(base, here, where, rng)
+    v_in = float(rng.uniform(*AROUND_WALK_SPEED))
+    t_walk = 15.0 / 8.0 * float(np.linalg.norm(np.subtract(start, here))) / v_in
+    slack = float(rng.uniform(0.0, 0.5))
+    begin = max(0.0, acts_at - slack - t_walk)
+    rows = [{"xy": start, "wait_s": begin}, {"xy": here, "speed": v_in, "wait_s": 0.0}]
+    return rows, max(acts_at, begin + t_walk + slack)
+
+
+def _around_walk_out(
+    base: Scenario,
+    human: dict[str, Any],
+    where: Any,
+    rng: np.random.Generator,
+    rows: list[dict[str, Any]],
+    done_at: float,
+) -> tuple[list[dict[str, Any]], float | None]:
+    """The whole ``[[human.walk]]`` of an ``around`` person (``rows``: from
+    :func:`_around_walk_in`) done acting at ``done_at`` [s]: 80 % walk away 0-0.5 s later
+    (1.5-2.2 m, outward +-60 degrees, to at least 2 m from the base, at 1.0-2.0 m/s); and when
+    they have left [s] (``None``: they stay).  No rows: the person stays where they are."""
+    walks_in = len(rows) > 1
+    if rng.uniform() >= AROUND_LEAVE:
+        return (rows if walks_in else []), None
+    rows = [dict(r) for r in rows]
+    leave_at = done_at + float(rng.uniform(0.0, 0.5))
+    rows[-1]["wait_s"] = max(0.0, leave_at - _arrival(rows))
+    v_out = float(rng.uniform(*AROUND_WALK_SPEED))
+    exit_point = _away(base, _reference(human), where, rng)
+    rows.append({"xy": exit_point, "speed": v_out, "wait_s": 0.0})
+    return rows, _arrival(rows)
+
+
+def _arrival(rows: list[dict[str, Any]]) -> float:
+    """When a walk of ``rows`` arrives at its last waypoint [s]."""
+    t = 0.0
+    for k, row in enumerate(rows):
+        if k:
+            length = float(np.linalg.norm(np.subtract(row["xy"], rows[k - 1]["xy"])))
+            t += 15.0 / 8.0 * length / float(row["speed"])
+        if k < len(rows) - 1:
+            t += float(row["wait_s"])
+    return t
 
 
 def _around_cameras(pelvis_world: Any, rng: np.random.Generator) -> list[dict[str, Any]]:
@@ -238,14 +386,25 @@ def _draw_variant(
     raw["name"] = f"{base.name}-campaign{seed}-{index:04d}"
     raw["seed"] = int(rng.integers(0, 2**31 - 1))
     drawn: dict[str, Any] = {}
+    walk_in: list[dict[str, Any]] = []
     human = dict(raw.get("human", {"kind": "none"}))
     around = base.name in FAMILIES
     use_vicon = not around and (
         human.get("kind") == "vicon" or (human.get("kind") == "scripted" and rng.uniform() < 0.25)
     )
     if around:
-        human, drawn_person = _around_person(base, rng, _AROUND_CACHE.setdefault(base.name, {}))
+        if rng.uniform() < AROUND_RECORDED:
+            human, drawn_person = _around_recorded(base, rng, data_dir)
+        else:
+            human, drawn_person = _around_person(base, rng)
         drawn.update(drawn_person)
+        walk_in, acts_at = _around_walk_in(
+            base, human, drawn["stands_at_xy"], rng, drawn["acts_at_s"]
+        )
+        if human["kind"] == "scripted":
+            human["start_s"] = acts_at
+        drawn["acts_at_s"] = acts_at
+        drawn["walks_in"] = len(walk_in) > 1
     elif use_vicon:
         from hrcsafe.human.vicon import RecordingRegistry
 
@@ -273,7 +432,8 @@ def _draw_variant(
     tracking["mode"] = perception
     cams = []
     if around:
-        cams = _around_cameras(human["pelvis_xyz"], rng)
+        stands = base.robot.base.apply(np.array([*drawn["stands_at_xy"], 0.3]))
+        cams = _around_cameras(stands, rng)
     for k, eye in enumerate(() if around else _CAMERA_EYES):
         cam: dict[str, Any] = {
             "id": "main" if k == 0 else "secondary",
@@ -293,15 +453,22 @@ def _draw_variant(
     raw["tracking"] = tracking
     scenario = parse_scenario(_toml(raw), f"campaign:{raw['name']}")
     if around:
-        # long enough for the task at nominal speed after the person has withdrawn
+        # walking up and away, and long enough for the task at nominal speed after the person
+        # has left (or, staying, after the person's motion)
         from hrcsafe.human.skeleton import default_skeleton
         from hrcsafe.sim.humans import build_human
 
         motion = build_human(scenario.human, default_skeleton(), scenario.robot.base.inverse())
-        _, path, _ = _AROUND_CACHE[base.name]["path"]
-        end = float(getattr(motion, "duration", base.duration_s))
+        _, path, _ = _path_configurations_cached(base)
+        done = float(motion.duration)
+        rows, left = _around_walk_out(base, human, drawn["stands_at_xy"], rng, walk_in, done)
+        if rows:
+            raw["human"] = {**human, "walk": rows}
+        end = done if left is None else left
         raw["duration_s"] = max(base.duration_s, end + path.duration + AROUND_TAIL_S)
-        drawn["person_done_s"] = round(end, 3)
+        drawn["person_done_s"] = round(done, 3)
+        if left is not None:
+            drawn["person_left_s"] = round(left, 3)
         scenario = parse_scenario(_toml(raw), f"campaign:{raw['name']}")
     return scenario, drawn
 
@@ -358,6 +525,7 @@ def aggregate(records: Sequence[RunRecord], controllers: Sequence[str]) -> dict[
         robot = [s.get("robot_caused_contact_steps", 0) > 0 for s in sums]
         done = [bool(s["task_completed"]) for s in sums]
         ratios = [s["task_time_s"] / s["nominal_task_time_s"] for s in sums if s["task_completed"]]
+        delays = [s["task_time_s"] - s["nominal_task_time_s"] for s in sums if s["task_completed"]]
         buckets: dict[str, dict[str, int]] = {}
         for lo, hi in itertools.pairwise(SPEED_BUCKETS):
             key = f"{lo:.1f}-{hi:.1f}" if math.isfinite(hi) else f">{lo:.1f}"
@@ -378,7 +546,7 @@ def aggregate(records: Sequence[RunRecord], controllers: Sequence[str]) -> dict[
             e["robot_caused_contact_runs"] += int(robot[k])
         # the runs in which the person withdraws with time left for the task at nominal speed
         # (the around family's scripted people, by construction)
-        left = [k for k, r in enumerate(records) if r.drawn.get("person_done_s") is not None]
+        left = [k for k, r in enumerate(records) if r.drawn.get("person_left_s") is not None]
         out[c] = {
             "runs": len(sums),
             "contact_runs": int(sum(contact)),
@@ -386,6 +554,7 @@ def aggregate(records: Sequence[RunRecord], controllers: Sequence[str]) -> dict[
             "min_separation_m": _quantiles([s["min_separation_m"] for s in sums]),
             "task_completion_rate": float(np.mean(done)) if done else None,
             "task_time_ratio_median": float(np.median(ratios)) if ratios else None,
+            "task_delay_s_median": float(np.median(delays)) if delays else None,
             "stopped_s_total": float(sum(s["stopped_s"] for s in sums)),
             "qp_failure_runs": int(sum(s["qp_failures"] > 0 for s in sums)),
             "by_human_speed_mps": buckets,

@@ -149,12 +149,14 @@ def scripted_from_spec(spec: ScriptedHumanSpec, skeleton: Skeleton) -> HumanMoti
         raise ConfigError(f"human.{key}", exc.value, exc.expected) from None
 
 
-def vicon_from_spec(spec: ViconHumanSpec, skeleton: Skeleton) -> HumanMotion:
+def vicon_from_spec(spec: ViconHumanSpec, skeleton: Skeleton, until_s: float = 60.0) -> HumanMotion:
     """A Vicon recording placed in the world, from a ``[human]`` table.
 
     ``start_s`` skips that much of the recording (it plays from that point at ``t = 0``);
     ``speed`` scales its time; ``smoothing`` is the smoothing-spline parameter of
-    :class:`~hrcsafe.human.motion.SampledMotion` (0 interpolates exactly).
+    :class:`~hrcsafe.human.motion.SampledMotion` (0 interpolates exactly); ``end_s`` and
+    ``loop`` play a part of it once or over and over, until ``until_s`` [s]
+    (:meth:`~hrcsafe.human.vicon.ViconRecording.clip`).
     """
     from hrcsafe.human.vicon import RecordingRegistry
 
@@ -168,18 +170,50 @@ def vicon_from_spec(spec: ViconHumanSpec, skeleton: Skeleton) -> HumanMotion:
         raise ConfigError(
             "human.start_s", spec.start_s, f"a time within the recording ({rec.duration:.1f} s)"
         )
-    return rec.motion(
-        offset,
-        time_offset=-spec.start_s / spec.speed,
-        speed=spec.speed,
-        smoothing=spec.smoothing or None,
-    )
+    if spec.end_s == 0.0 and not spec.loop:
+        return rec.motion(
+            offset,
+            time_offset=-spec.start_s / spec.speed,
+            speed=spec.speed,
+            smoothing=spec.smoothing or None,
+        )
+    end = spec.end_s or rec.duration
+    if end <= spec.start_s:
+        raise ConfigError(
+            "human.end_s", spec.end_s, f"a time after start_s = {spec.start_s} s (or 0: the end)"
+        )
+    try:
+        return rec.clip(
+            spec.start_s,
+            end,
+            offset,
+            spec.speed,
+            spec.smoothing or None,
+            loop_until_s=until_s if spec.loop else None,
+            blend_s=spec.loop_blend_s,
+        )
+    except ConfigError as exc:
+        raise ConfigError(f"human.{exc.key}", exc.value, exc.expected) from None
 
 
-def build_human(spec: HumanSpec, skeleton: Skeleton, world_to_base: RigidTransform) -> HumanMotion:
-    """The ground-truth motion of a scenario's ``[human]`` table, in the robot base frame."""
+def _walking(motion: HumanMotion, spec: ScriptedHumanSpec | ViconHumanSpec) -> HumanMotion:
+    """``motion`` carried along the spec's ``[[human.walk]]`` (itself without one)."""
+    if not spec.walk:
+        return motion
+    from hrcsafe.human.walk import Walking, walk_path_from_table
+
+    reference = spec.pelvis_xyz if isinstance(spec, ScriptedHumanSpec) else spec.offset_xyz
+    return Walking(motion, walk_path_from_table(spec.walk), reference)
+
+
+def build_human(
+    spec: HumanSpec, skeleton: Skeleton, world_to_base: RigidTransform, until_s: float = 60.0
+) -> HumanMotion:
+    """The ground-truth motion of a scenario's ``[human]`` table, in the robot base frame
+    (a looped recording plays until ``until_s`` [s], the run's duration)."""
     if isinstance(spec, ScriptedHumanSpec):
-        return FramedMotion(scripted_from_spec(spec, skeleton), world_to_base)
+        return FramedMotion(_walking(scripted_from_spec(spec, skeleton), spec), world_to_base)
     if isinstance(spec, ViconHumanSpec):
-        return FramedMotion(vicon_from_spec(spec, skeleton), world_to_base)
+        motion = vicon_from_spec(spec, skeleton, until_s)
+        return FramedMotion(_walking(motion, spec), world_to_base)
     return NoHuman(skeleton)

@@ -164,8 +164,9 @@ class _Recorder:
             self.cap_b[k] = kin.capsule_b
         if cmd.rows and cmd.rows[0].n:
             rows = cmd.rows[0]
-            self.dist[k, : rows.n] = rows.distance
-            self.pts[k, : rows.n] = rows.control_point
+            m = min(rows.n, self.dist.shape[1])  # the links' own rows (then body parts')
+            self.dist[k, :m] = rows.distance[:m]
+            self.pts[k, :m] = rows.control_point[:m]
         if human.valid:
             self.human[k] = human.positions
         if np.isnan(self.task_time) and self._tracker.done and kin is not None:
@@ -205,7 +206,9 @@ def simulate(
     robot = RobotModel.load(scenario.robot.name, scenario.robot.capsule_file or None)
     skeleton = default_skeleton()
     path, q0 = build_path(scenario, robot)
-    motion = build_human(scenario.human, skeleton, scenario.robot.base.inverse())
+    motion = build_human(
+        scenario.human, skeleton, scenario.robot.base.inverse(), until_s=scenario.duration_s
+    )
     safety_filter, scaling = build_controller(
         controller,
         robot,

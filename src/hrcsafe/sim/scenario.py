@@ -132,6 +132,31 @@ class NoHumanSpec(Settings):
     kind: str = choice("none", options=("none",))
 
 
+@dataclass(frozen=True)
+class WalkPointSpec(Settings):
+    """One ``[[human.walk]]`` table: a waypoint of the person's walk on the floor
+    (:class:`~hrcsafe.human.walk.WalkPath`).
+
+    Attributes
+    ----------
+    xy : tuple of 2 float
+        Where the person's reference point (a scripted person's ``pelvis_xyz``, a recording's
+        ``offset_xyz``) is at this waypoint [m], world frame.
+    speed : float
+        Peak speed of the walk from the previous waypoint [m/s] (a minimum-jerk walk that
+        starts and ends at rest; required except for the first waypoint).
+    wait_s : float
+        How long the person stays here before walking on [s] (at the first waypoint: before
+        the walk starts).
+    """
+
+    section = "human.walk"
+
+    xy: tuple[float, ...] = numbers(n=2, lo=-WORKSPACE_M, hi=WORKSPACE_M, unit="m")
+    speed: float | None = optional(number(lo=0.0, hi=3.0, lo_open=True, unit="m/s"))
+    wait_s: float = number(0.0, lo=0.0, hi=MAX_DURATION_S, unit="s")
+
+
 @dataclass(frozen=True, kw_only=True)
 class ScriptedHumanSpec(Settings):
     """``[human] kind = "scripted"``: a standing person reaching with one hand
@@ -164,6 +189,10 @@ class ScriptedHumanSpec(Settings):
         Number of reaches.
     pause_s : float
         Rest between reaches [s].
+    walk : tuple of WalkPointSpec
+        ``[[human.walk]]``: a walk on the floor that carries the person along (empty: the
+        person stays where they are; see :class:`WalkPointSpec`).  The whole body translates
+        and keeps its heading.
     """
 
     section = "human"
@@ -180,6 +209,19 @@ class ScriptedHumanSpec(Settings):
     withdraw_s: float | None = optional(number(lo=0.0, hi=60.0, lo_open=True, unit="s"))
     repeats: int | None = optional(integer(lo=1, hi=1000))
     pause_s: float | None = optional(number(lo=0.0, hi=MAX_DURATION_S, unit="s"))
+    walk: tuple[WalkPointSpec, ...] = sequence(Instance(WalkPointSpec), n_max=256)
+
+    def check(self) -> None:
+        _check_walk(self.walk)
+
+
+def _check_walk(walk: tuple[WalkPointSpec, ...]) -> None:
+    """Every waypoint after the first has its speed."""
+    for k, row in enumerate(walk[1:], 1):
+        if row.speed is None:
+            raise ConfigError(
+                f"human.walk[{k}].speed", None, "a peak speed [m/s] (every waypoint but the first)"
+            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -205,6 +247,19 @@ class ViconHumanSpec(Settings):
         interpolate the raw data exactly).  The raw 100 Hz marker data differentiated twice
         give accelerations of hundreds of m/s^2 and, at gap edges and marker glitches, speeds
         of up to 9 m/s.
+    end_s : float
+        Play the recording up to this time [s] of it (0: to its end); after it the person
+        holds the last pose, or with ``loop`` starts again at ``start_s``.
+    loop : bool
+        Play ``start_s`` .. ``end_s`` over and over: each repetition blends into the next over
+        ``loop_blend_s`` (the joints move from the end's pose to the start's along a smooth
+        step), until the run ends.
+    loop_blend_s : float
+        Length of that blend [s] (recording time).
+    walk : tuple of WalkPointSpec
+        ``[[human.walk]]``: a walk on the floor that carries the person along (empty: the
+        person stays where they are; see :class:`WalkPointSpec`).  The whole body translates
+        and keeps its heading.
     """
 
     section = "human"
@@ -221,6 +276,17 @@ class ViconHumanSpec(Settings):
     start_s: float = number(0.0, lo=0.0, hi=3600.0, unit="s")
     speed: float = number(1.0, lo=0.0, hi=10.0, lo_open=True)
     smoothing: float = number(1e-3, lo=0.0, hi=1.0)
+    end_s: float = number(0.0, lo=0.0, hi=3600.0, unit="s (0: the recording's end)")
+    loop: bool = flag(False)
+    loop_blend_s: float = number(0.5, lo=0.0, hi=10.0, lo_open=True, unit="s")
+    walk: tuple[WalkPointSpec, ...] = sequence(Instance(WalkPointSpec), n_max=256)
+
+    def check(self) -> None:
+        _check_walk(self.walk)
+        if self.end_s and self.end_s <= self.start_s:
+            raise ConfigError(
+                "human.end_s", self.end_s, f"a time after start_s = {self.start_s} s (or 0)"
+            )
 
 
 HumanSpec = NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec
