@@ -216,21 +216,7 @@ class CapsuleBarrier:
         joints (``P`` people stacked: capsule ``12 p + c`` is capsule ``c`` of person ``p``)."""
         tables = self._people.get(n_joints)
         if tables is None:
-            sk = self.skeleton
-            J = sk.n_joints
-            P, rem = divmod(n_joints, J)
-            if rem or P < 1:
-                raise GeometryError(
-                    f"a human state for this skeleton has a multiple of {J} joints (one block "
-                    f"per person), got {n_joints}"
-                )
-            off = (np.arange(P, dtype=np.int64) * J)[:, None]
-            tables = (
-                (sk.capsule_proximal[None, :] + off).ravel(),
-                (sk.capsule_distal[None, :] + off).ravel(),
-                np.tile(sk.capsule_radius, P),
-            )
-            self._people[n_joints] = tables
+            tables = self._people[n_joints] = self.skeleton.stacked_capsules(n_joints)
         return tables
 
     def empty(self, nv: int) -> BarrierRows:

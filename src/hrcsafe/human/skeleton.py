@@ -99,6 +99,30 @@ class Skeleton:
                 f"unknown capsule {name!r}; valid capsules are {', '.join(self.capsule_names)}"
             ) from None
 
+    def stacked_capsules(self, n_joints: int) -> tuple[IntArray, IntArray, FloatArray]:
+        """Proximal joint, distal joint and radius [m] of every capsule of ``P`` people whose
+        joints are stacked (``n_joints = P * J``): capsule ``C p + c`` is capsule ``c`` of
+        person ``p``.
+
+        Raises
+        ------
+        GeometryError
+            When ``n_joints`` is not a positive multiple of the skeleton's joints.
+        """
+        J = self.n_joints
+        P, rem = divmod(int(n_joints), J)
+        if rem or P < 1:
+            raise GeometryError(
+                f"a human state for this skeleton has a multiple of {J} joints (one block per "
+                f"person), got {n_joints}"
+            )
+        off = (np.arange(P, dtype=np.int64) * J)[:, None]
+        return (
+            (self.capsule_proximal[None, :] + off).ravel(),
+            (self.capsule_distal[None, :] + off).ravel(),
+            np.tile(self.capsule_radius, P),
+        )
+
     def capsule_endpoints(self, positions: FloatArray) -> tuple[FloatArray, FloatArray]:
         """End points ``(a, b)``, each ``(12, 3)`` [m], of the capsules for joint positions.
 

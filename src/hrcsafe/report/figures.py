@@ -75,19 +75,20 @@ def link_distances_from_capsules(log: object, robot_radius: FloatArray) -> Float
     ca = log.capsule_a  # type: ignore[attr-defined]
     cb = log.capsule_b  # type: ignore[attr-defined]
     out = np.full((len(hp), len(links)), np.nan)
+    prox, dist, h_radius = sk.stacked_capsules(hp.shape[1])  # several people: stacked
     for k in range(len(hp)):
         valid = np.isfinite(hp[k]).all(axis=1)
-        cv = sk.capsule_valid(valid)
+        cv = valid[prox] & valid[dist]
         if not cv.any():
             continue
-        ha, hb = sk.capsule_endpoints(np.where(valid[:, None], hp[k], 0.0))
+        pos = np.where(valid[:, None], hp[k], 0.0)
         d = capsule_pair_distances(
             ca[k][links],
             cb[k][links],
             robot_radius[links],
-            ha,
-            hb,
-            sk.capsule_radius,
+            pos[prox],
+            pos[dist],
+            h_radius,
             cv,
         ).distance
         out[k] = d.min(axis=1)

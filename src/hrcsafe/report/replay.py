@@ -85,16 +85,16 @@ def replay_data(
         ra, rb = log.capsule_a[k], log.capsule_b[k]
         hp = log.human_positions[k]
         jv: NDArray[np.bool_] = np.asarray(np.isfinite(hp).all(axis=1), dtype=bool)
-        cv = sk.capsule_valid(jv)
+        prox, dist, h_radius = sk.stacked_capsules(hp.shape[0])  # several people: stacked
+        cv = jv[prox] & jv[dist]
         if not cv.any() or not (np.isfinite(ra).all() and np.isfinite(rb).all()):
             pairs.append(None)
             continue
-        ha, hb = sk.capsule_endpoints(hp)
-        cp = capsule_pair_distances(ra, rb, rr, ha, hb, sk.capsule_radius, cv)
+        cp = capsule_pair_distances(ra, rb, rr, hp[prox], hp[dist], h_radius, cv)
         i, j = np.unravel_index(int(np.argmin(cp.distance)), cp.distance.shape)
         nrm = cp.normal[i, j]
         p_r = cp.p_robot[i, j] - rr[i] * nrm
-        p_h = cp.p_human[i, j] + sk.capsule_radius[j] * nrm
+        p_h = cp.p_human[i, j] + h_radius[j] * nrm
         d = _mm([cp.distance[i, j]])[0]
         pairs.append([d, int(i), int(j), *_mm(p_r), *_mm(p_h)])
     nominal = log.nominal_path
@@ -120,14 +120,17 @@ def replay_data(
     }
 
 
-def skeleton_data(skeleton: Skeleton) -> dict[str, Any]:
-    """The human skeleton's capsules for the replay: names, joint names, end joints, radii [mm]."""
+def skeleton_data(skeleton: Skeleton, people: int = 1) -> dict[str, Any]:
+    """The human skeleton's capsules for the replay: names, joint names, end joints, radii [mm]
+    (``people`` stacked: person ``p``'s names end in ``#p`` from the second one on)."""
+    prox, dist, radius = skeleton.stacked_capsules(skeleton.n_joints * people)
+    tag = [""] + [f"#{p}" for p in range(1, people)]
     return {
-        "names": list(skeleton.capsule_names),
-        "joints": list(skeleton.joint_names),
-        "proximal": [int(v) for v in skeleton.capsule_proximal],
-        "distal": [int(v) for v in skeleton.capsule_distal],
-        "radius": _mm(skeleton.capsule_radius),
+        "names": [f"{n}{t}" for t in tag for n in skeleton.capsule_names],
+        "joints": [f"{n}{t}" for t in tag for n in skeleton.joint_names],
+        "proximal": [int(v) for v in prox],
+        "distal": [int(v) for v in dist],
+        "radius": _mm(radius),
     }
 
 
@@ -143,8 +146,9 @@ def replay_payload(
     each ``name``d by its label (the key in ``runs``).
     """
     sk = skeleton or default_skeleton()
+    people = max((r.log.human_positions.shape[1] // sk.n_joints for r in runs.values()), default=1)
     return {
-        "skeleton": skeleton_data(sk),
+        "skeleton": skeleton_data(sk, max(1, people)),
         "runs": [
             {**replay_data(res, robot_radius, sk, fps), "name": name} for name, res in runs.items()
         ],

@@ -21,6 +21,13 @@ acts on, at the runtime's time ``t``:
    be.  A body part that vanishes is never silently dropped, and never stops the robot by
    itself either.
 
+Several people: frames carry the person's body id (:attr:`SkeletonFrame.body`); each person
+has a bank, a bone-length tracker and a hidden-part bound of their own, started by their first
+frame (the bone reference starts from the set-up person's) and the estimate stacks the people
+in body order (``P * J`` joints, the barriers' layout).  A person whose track times out makes
+the whole estimate invalid (the filter brakes): somebody the cameras lost may be anywhere.  At
+most :data:`MAX_PEOPLE` people; frames of further bodies are dropped and counted.
+
 No ground truth enters here; the simulator scores the estimates after the run.
 """
 
@@ -41,13 +48,16 @@ from hrcsafe.runtime.hidden_parts import HiddenPartBound
 from hrcsafe.runtime.settings import EstimatorSettings
 from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
-from hrcsafe.tracking.results import TrackerCounters
+from hrcsafe.tracking.results import TrackerCounters, summed_counters
 from hrcsafe.tracking.settings import FusionCamera
 from hrcsafe.tracking.sources import SkeletonSource
 from hrcsafe.tracking.stuck import FrozenFrameFilter
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+#: Largest number of people the estimator tracks (body ids 0 .. MAX_PEOPLE - 1).
+MAX_PEOPLE = 8
 
 #: A joint counts as confident for the bone-length tracker when a camera frame captured at most
 #: this long ago [s] updated its position (a 30 Hz camera with 60 ms of latency: 93 ms).
@@ -94,6 +104,10 @@ class EstimatorCounters(NamedTuple):
         Bones corrected by Skeleton Bones.
     invalid_s : float
         Runtime time [s] during which the estimate was invalid.
+    people : int
+        People tracked (body ids seen).
+    frames_dropped_body : int
+        Frames dropped for a body id that is not an integer in ``[0, MAX_PEOPLE)``.
     """
 
     frames: int
@@ -102,6 +116,31 @@ class EstimatorCounters(NamedTuple):
     hidden_part_estimates: int
     bones_corrections: int
     invalid_s: float
+    people: int = 1
+    frames_dropped_body: int = 0
+
+
+class _Person:
+    """What the estimator keeps per tracked person."""
+
+    def __init__(
+        self, skeleton: Skeleton, calibration: Calibration, settings: EstimatorSettings
+    ) -> None:
+        self.bank = TrackerBank(
+            skeleton,
+            calibration.cameras,
+            process=settings.process,
+            gates=settings.gates,
+            fusion=settings.fusion,
+        )
+        body = calibration.body
+        if body is None:
+            body = np.ones(skeleton.n_joints, dtype=bool)
+        self.hidden_parts = HiddenPartBound(
+            skeleton, calibration.bones, body, settings.hidden_part_margin_m
+        )
+        self.bone_lengths = BoneLengthTracker(calibration.bones)
+        self.frozen = FrozenFrameFilter()
 
 
 class HumanStateEstimator:
@@ -143,37 +182,47 @@ class HumanStateEstimator:
         self.ds = float(ds)
         self.sources = tuple(sources)
         self.sensor_offset_s = float(sensor_offset_s)
-        self.bank = TrackerBank(
-            skeleton,
-            calibration.cameras,
-            process=settings.process,
-            gates=settings.gates,
-            fusion=settings.fusion,
-        )
-        body = calibration.body
-        if body is None:
-            body = np.ones(skeleton.n_joints, dtype=bool)
-        self.hidden_parts = HiddenPartBound(
-            skeleton, calibration.bones, body, settings.hidden_part_margin_m
-        )
-        self.bone_lengths = BoneLengthTracker(calibration.bones)
-        self._frozen = FrozenFrameFilter()
+        # body id -> person; the set-up person (body 0) from the start
+        self._people: dict[int, _Person] = {0: _Person(skeleton, calibration, settings)}
         self._last_t = 0.0
         self._invalid_s = 0.0
         self._frames = 0
         self._hidden_bounded = 0
         self._bones_corrected = 0
+        self._bad_body = 0
+
+    @property
+    def bank(self) -> TrackerBank:
+        """The filter bank of the set-up person (body 0)."""
+        return self._people[0].bank
+
+    @property
+    def bone_lengths(self) -> BoneLengthTracker:
+        """The bone-length tracker of the set-up person (body 0)."""
+        return self._people[0].bone_lengths
+
+    @property
+    def people(self) -> tuple[int, ...]:
+        """The body ids tracked, in the order the estimate stacks them."""
+        return tuple(sorted(self._people))
 
     @property
     def counters(self) -> EstimatorCounters:
         """A snapshot of the cumulative counters."""
+        people = [self._people[b] for b in self.people]
+        stuck: dict[str, int] = {}
+        for p in people:
+            for cam, n in p.frozen.dropped.items():
+                stuck[cam] = stuck.get(cam, 0) + n
         return EstimatorCounters(
             frames=self._frames,
-            bank=self.bank.counters,
-            stuck_frames_dropped=MappingProxyType(dict(self._frozen.dropped)),
+            bank=summed_counters([p.bank.counters for p in people]),
+            stuck_frames_dropped=MappingProxyType(stuck),
             hidden_part_estimates=self._hidden_bounded,
             bones_corrections=self._bones_corrected,
             invalid_s=self._invalid_s,
+            people=len(people),
+            frames_dropped_body=self._bad_body,
         )
 
     def process(self, frames: Iterable[SkeletonFrame], now: float | None = None) -> None:
@@ -182,8 +231,17 @@ class HumanStateEstimator:
         ``tracking.fusion.future_tolerance_s`` are dropped too)."""
         for f in frames:
             self._frames += 1
-            if not self._frozen.is_frozen(f):
-                self.bank.process_or_drop(f, now)
+            body = getattr(f, "body", 0)
+            if not (type(body) is int and 0 <= body < MAX_PEOPLE):
+                self._bad_body += 1
+                continue
+            person = self._people.get(body)
+            if person is None:
+                person = self._people[body] = _Person(
+                    self.skeleton, self.calibration, self.settings
+                )
+            if not person.frozen.is_frozen(f):
+                person.bank.process_or_drop(f, now)
 
     def update(self, t: float, q: FloatArray) -> HumanState:
         """Take the frames that have arrived by runtime time ``t`` [s] from every source (in
@@ -199,14 +257,28 @@ class HumanStateEstimator:
     def estimate(self, t: float, q: FloatArray) -> HumanState:
         """The human state at runtime time ``t`` [s] (steps 2-4 of the module docstring;
         ``q``, the robot's joint positions [rad], is part of the perception interface)."""
-        est = self.bank.estimate(t + self.sensor_offset_s)
         dt = max(0.0, t - self._last_t)
         self._last_t = t
+        states = []
+        for body in self.people:
+            state = self._estimate_person(self._people[body], t)
+            if not state.valid:
+                self._invalid_s += dt
+                reason = (
+                    state.reason if len(self._people) == 1 else f"person {body}: {state.reason}"
+                )
+                return HumanState.invalid(t, self.skeleton.n_joints * len(self._people), reason)
+            states.append(state)
+        return states[0] if len(states) == 1 else stack_people(states)
+
+    def _estimate_person(self, person: _Person, t: float) -> HumanState:
+        """One person's state at runtime time ``t`` (steps 2-4 of the module docstring)."""
+        tau = t + self.sensor_offset_s
+        est = person.bank.estimate(tau)
         if not est.valid:
-            self._invalid_s += dt
             return HumanState.invalid(t, self.skeleton.n_joints, est.reason)
-        fresh = est.joint_valid & self.bank.fresh(t + self.sensor_offset_s, BONE_SAMPLE_AGE_S)
-        reference = self.bone_lengths.update(t, est.positions, fresh)
+        fresh = est.joint_valid & person.bank.fresh(tau, BONE_SAMPLE_AGE_S)
+        reference = person.bone_lengths.update(t, est.positions, fresh)
         pos, n_corr = correct_bones(
             est.positions, est.joint_valid, reference, self.settings.bones_epsilon_m
         )
@@ -222,7 +294,31 @@ class HumanStateEstimator:
             est.alpha,
             est.joint_valid,
         )
-        bounded = self.hidden_parts.bound(state)
+        bounded = person.hidden_parts.bound(state)
         if bounded is not state:
             self._hidden_bounded += 1
         return bounded
+
+
+def stack_people(states: Sequence[HumanState]) -> HumanState:
+    """Several people's states as one (joints stacked in order; the barriers' layout)."""
+    cat = np.concatenate
+    if all(s.inflation is None for s in states):
+        inflation = None
+    else:
+        inflation = cat(
+            [np.zeros(s.positions.shape[0]) if s.inflation is None else s.inflation for s in states]
+        )
+    return HumanState(
+        states[0].stamp,
+        all(s.valid for s in states),
+        cat([s.positions for s in states]),
+        cat([s.velocities for s in states]),
+        cat([s.accelerations for s in states]),
+        cat([s.quaternions for s in states]),
+        cat([s.omega for s in states]),
+        cat([s.alpha for s in states]),
+        cat([s.joint_valid for s in states]),
+        "; ".join(s.reason for s in states if s.reason),
+        inflation,
+    )

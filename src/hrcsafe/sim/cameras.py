@@ -350,6 +350,9 @@ class SimulatedCamera:
         Called only with capture times not after the latest polled time.
     skeleton : Skeleton, optional
         Default :func:`~hrcsafe.human.skeleton.default_skeleton`.
+    body : int
+        The body id its frames carry (one camera object per person: the people do not hide
+        each other from it).
     """
 
     def __init__(
@@ -358,8 +361,10 @@ class SimulatedCamera:
         motion: HumanMotion,
         robot_capsules: CapsulesFn | None = None,
         skeleton: Skeleton | None = None,
+        body: int = 0,
     ) -> None:
         self.config = config
+        self.body = int(body)
         self.motion = motion
         self.robot_capsules = robot_capsules
         self.skeleton = skeleton or default_skeleton()
@@ -523,7 +528,9 @@ class SimulatedCamera:
             if self._last_values is None:
                 return None
             p, q, v = self._last_values
-            return SkeletonFrame(c.camera_id, stamp, p.copy(), q.copy(), v.copy(), arrival)
+            return SkeletonFrame(
+                c.camera_id, stamp, p.copy(), q.copy(), v.copy(), arrival, self.body
+            )
         state = self.motion.state(stamp)
         vis, n_visible = self._line_of_sight(state, stamp)
         if n_visible == 0:
@@ -544,7 +551,7 @@ class SimulatedCamera:
             q,
         )
         self._last_values = (p, q, vis)
-        return SkeletonFrame(c.camera_id, stamp, p.copy(), q.copy(), vis.copy(), arrival)
+        return SkeletonFrame(c.camera_id, stamp, p.copy(), q.copy(), vis.copy(), arrival, self.body)
 
     # ---- the source protocol -----------------------------------------------------------
 

@@ -387,9 +387,10 @@ def _draw_variant(
     raw["seed"] = int(rng.integers(0, 2**31 - 1))
     drawn: dict[str, Any] = {}
     walk_in: list[dict[str, Any]] = []
-    human = dict(raw.get("human", {"kind": "none"}))
+    crowd = isinstance(raw.get("human"), list)  # several people: they stay as written
+    human: Any = raw.get("human") if crowd else dict(raw.get("human", {"kind": "none"}))
     around = base.name in FAMILIES
-    use_vicon = not around and (
+    use_vicon = not (around or crowd) and (
         human.get("kind") == "vicon" or (human.get("kind") == "scripted" and rng.uniform() < 0.25)
     )
     if around:
@@ -412,7 +413,7 @@ def _draw_variant(
         name = str(names[int(rng.integers(len(names)))])
         human = _vicon_placement(name, data_dir, rng)
         drawn.update(recording=name, human_speed_scale=human["speed"], start_s=human["start_s"])
-    elif human.get("kind") == "scripted":
+    elif not crowd and human.get("kind") == "scripted":
         shift = np.zeros(3)
         shift[:2] = rng.uniform(-0.05, 0.05, 2)
         pelvis = np.asarray(human["pelvis_xyz"], dtype=float) + shift

@@ -15,7 +15,7 @@ from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.human.motion import HumanMotion
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
-from hrcsafe.sim.scenario import HumanSpec, ScriptedHumanSpec, ViconHumanSpec
+from hrcsafe.sim.scenario import CrowdSpec, HumanSpec, ScriptedHumanSpec, ViconHumanSpec
 
 FloatArray = NDArray[np.float64]
 
@@ -206,6 +206,38 @@ def _walking(motion: HumanMotion, spec: ScriptedHumanSpec | ViconHumanSpec) -> H
     return Walking(motion, walk_path_from_table(spec.walk), reference)
 
 
+class Crowd:
+    """Several people as one motion: their joints stacked in order (``P * J`` joints, the
+    layout of the barriers and of the estimator's output)."""
+
+    def __init__(self, people: list[HumanMotion]) -> None:
+        if len(people) < 2:
+            raise ConfigError("human", len(people), "at least two people in a crowd")
+        self.people = people
+        self.duration = max(float(p.duration) for p in people)
+
+    def state(self, t: float) -> HumanState:
+        from hrcsafe.runtime.estimator import stack_people
+
+        return stack_people([p.state(t) for p in self.people])
+
+    def joint_positions(self, t: float) -> tuple[FloatArray, NDArray[np.bool_]]:
+        pairs = [joint_positions(p, t) for p in self.people]
+        return np.concatenate([p for p, _ in pairs]), np.concatenate([v for _, v in pairs])
+
+    def joint_positions_many(self, times: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        pairs = [joint_positions_many(p, times) for p in self.people]
+        return (
+            np.concatenate([p for p, _ in pairs], axis=1),
+            np.concatenate([v for _, v in pairs], axis=1),
+        )
+
+
+def people_of(motion: HumanMotion) -> list[HumanMotion]:
+    """The people of a motion (a :class:`Crowd`'s, or the motion itself)."""
+    return list(motion.people) if isinstance(motion, Crowd) else [motion]
+
+
 def build_human(
     spec: HumanSpec, skeleton: Skeleton, world_to_base: RigidTransform, until_s: float = 60.0
 ) -> HumanMotion:
@@ -216,4 +248,6 @@ def build_human(
     if isinstance(spec, ViconHumanSpec):
         motion = vicon_from_spec(spec, skeleton, until_s)
         return FramedMotion(_walking(motion, spec), world_to_base)
+    if isinstance(spec, CrowdSpec):
+        return Crowd([build_human(p, skeleton, world_to_base, until_s) for p in spec.people])
     return NoHuman(skeleton)

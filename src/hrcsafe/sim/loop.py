@@ -37,7 +37,7 @@ from hrcsafe.runtime.filter import Command
 from hrcsafe.runtime.runtime import SafetyCycle, SafetyRuntime, Schedule
 from hrcsafe.settings import ControllerSettings, LoopSettings, controller_settings, loop_settings
 from hrcsafe.sim.faults import CAMERA_FAULTS, FaultyCycle, LateClock, fault_summary
-from hrcsafe.sim.humans import build_human
+from hrcsafe.sim.humans import build_human, people_of
 from hrcsafe.sim.metrics import (
     GOAL_TOLERANCE,
     STOPPED_SPEED,
@@ -168,7 +168,8 @@ class _Recorder:
             self.dist[k, :m] = rows.distance[:m]
             self.pts[k, :m] = rows.control_point[:m]
         if human.valid:
-            self.human[k] = human.positions
+            m = min(human.positions.shape[0], self.human.shape[1])  # (not yet) everybody seen
+            self.human[k, :m] = human.positions[:m]
         if np.isnan(self.task_time) and self._tracker.done and kin is not None:
             if np.linalg.norm(kin.ee_position - self._goal) < GOAL_TOLERANCE:
                 self.task_time = t
@@ -232,7 +233,7 @@ def simulate(
     log_qd = np.empty((n_steps, robot.nv))
     rec = _Recorder(
         robot,
-        skeleton.n_joints,
+        skeleton.n_joints * len(people_of(motion)),  # several people: stacked
         n_steps // schedule.filter_every + 1,
         tracker,
         cset.period,

@@ -179,12 +179,14 @@ def score_run(
         return Scores(sep, 0, closest, 0.0)
     pos, valid = truth
     ra_all, rb_all = robot.capsules_at_many(q)
-    hv_all = valid[:, skeleton.capsule_proximal] & valid[:, skeleton.capsule_distal]
+    # several people: their joints stacked, capsule 12 p + c is capsule c of person p
+    prox, dist, radius = skeleton.stacked_capsules(pos.shape[1])
+    hv_all = valid[:, prox] & valid[:, dist]
     hv3 = hv_all[..., None]
-    ha_all = np.where(hv3, pos[:, skeleton.capsule_proximal], 0.0)
-    hb_all = np.where(hv3, pos[:, skeleton.capsule_distal], 0.0)
+    ha_all = np.where(hv3, pos[:, prox], 0.0)
+    hb_all = np.where(hv3, pos[:, dist], 0.0)
     d_all, ri, hj = min_capsule_distances(
-        ra_all, rb_all, robot.capsules.radius, ha_all, hb_all, skeleton.capsule_radius, hv_all
+        ra_all, rb_all, robot.capsules.radius, ha_all, hb_all, radius, hv_all
     )
     sep[:] = d_all
     close = (ri >= 0) & (d_all < 0.3)

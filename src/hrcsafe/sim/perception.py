@@ -52,7 +52,7 @@ from hrcsafe.sim.cameras import (
     look_at,
 )
 from hrcsafe.sim.faults import FaultSpec, FaultySource
-from hrcsafe.sim.humans import NoHuman, joint_positions_many
+from hrcsafe.sim.humans import NoHuman, joint_positions_many, people_of
 from hrcsafe.sim.scenario import Scenario, TrackingSpec
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import PAPER_LKF_R
@@ -213,6 +213,7 @@ def simulate_setup(
 ) -> tuple[Calibration, dict[str, CalibrationResult]]:
     """Simulate the set-up (module docstring, step 1) and calibrate from it."""
     spec = setup.spec
+    motion = people_of(motion)[0]  # the set-up person
     still = _Frozen(motion, spec.calibration_s)
     frames: dict[str, list[SkeletonFrame]] = {}
     for cfg in setup.cameras:
@@ -247,6 +248,10 @@ def simulate_setup(
             [c.camera_id for c in setup.cameras],
             f"cameras that see the standing person at set-up ({exc})",
         ) from None
+
+
+#: Seed offset of person ``k``'s camera noise (``seed + k * stride``).
+PERSON_SEED_STRIDE = 7919
 
 
 class CameraPerception:
@@ -284,9 +289,18 @@ class CameraPerception:
         self._q: FloatArray = np.zeros(robot.nv)
         self._caps: tuple[FloatArray, FloatArray, FloatArray] | None = None
         warmup = self.setup.spec.warmup_s
-        seen = _Delayed(motion, warmup)
+        # one camera object per camera and person (body k: person k); each person's noise
+        # draws from a seed of its own
         self.cameras = [
-            SimulatedCamera(cfg, seen, self._robot_capsules, skeleton) for cfg in self.setup.cameras
+            SimulatedCamera(
+                cfg if k == 0 else cfg.replace(seed=cfg.seed + PERSON_SEED_STRIDE * k),
+                _Delayed(person, warmup),
+                self._robot_capsules,
+                skeleton,
+                body=k,
+            )
+            for k, person in enumerate(people_of(motion))
+            for cfg in self.setup.cameras
         ]
         self.estimator = HumanStateEstimator(
             skeleton,
@@ -297,6 +311,7 @@ class CameraPerception:
             self.cameras,
             sensor_offset_s=warmup,
         )
+        self._n_all = skeleton.n_joints * len(people_of(motion))  # everybody tracked
         self._est_t: list[float] = []
         self._est_p: list[FloatArray] = []
         self._est_v: list[BoolArray] = []
@@ -314,8 +329,8 @@ class CameraPerception:
             hit = {cid}
         offset = self.estimator.sensor_offset_s
         self.estimator.sources = tuple(
-            FaultySource(cam, fault, offset, seed + k) if cfg.camera_id in hit else cam
-            for k, (cam, cfg) in enumerate(zip(self.cameras, self.setup.cameras, strict=True))
+            FaultySource(cam, fault, offset, seed + k) if cam.camera_id in hit else cam
+            for k, cam in enumerate(self.cameras)
         )
 
     def _robot_capsules(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -329,7 +344,7 @@ class CameraPerception:
         self._q = np.asarray(q, dtype=float)
         self._caps = None
         est = self.estimator.update(t, self._q)
-        if est.valid:
+        if est.valid and est.positions.shape[0] == self._n_all:
             # scored against the ground truth after the run (summary), all ticks at once
             self._est_t.append(t)
             self._est_p.append(est.positions)
@@ -353,6 +368,7 @@ class CameraPerception:
         return {
             "tracking_position_rmse_m": rms,
             "tracker_invalid_s": c.invalid_s,
+            "tracked_people": c.people,
             "tracking_frames": c.frames,
             "tracking_counters": {
                 "frames_received": b.frames_received,

@@ -289,7 +289,28 @@ class ViconHumanSpec(Settings):
             )
 
 
-HumanSpec = NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec
+PersonSpec = NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec
+
+
+@dataclass(frozen=True)
+class CrowdSpec:
+    """``[[human]]`` (an array of tables): several people, each a ``[human]`` table of its own
+    (``human[k]``), perceived as body ``k``.
+
+    Attributes
+    ----------
+    people : tuple of PersonSpec
+        The people, in body order (at least 2; the first one is the person of the set-up).
+    """
+
+    people: tuple[PersonSpec, ...]
+    kind: str = "crowd"
+
+
+#: Most people a scenario may have (the estimator's ``MAX_PEOPLE``).
+MAX_SCENARIO_PEOPLE = 8
+
+HumanSpec = NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec | CrowdSpec
 _HUMAN_KINDS: dict[str, type[Settings]] = {
     "none": NoHumanSpec,
     "scripted": ScriptedHumanSpec,
@@ -298,8 +319,20 @@ _HUMAN_KINDS: dict[str, type[Settings]] = {
 
 
 def _human(key: str, value: Any) -> HumanSpec:
-    if isinstance(value, NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec):
+    if isinstance(value, NoHumanSpec | ScriptedHumanSpec | ViconHumanSpec | CrowdSpec):
         return value
+    if isinstance(value, list | tuple):
+        if not 2 <= len(value) <= MAX_SCENARIO_PEOPLE:
+            raise ConfigError(
+                key, value, f"2 to {MAX_SCENARIO_PEOPLE} [[human]] tables (or one [human] table)"
+            )
+        people = []
+        for k, person in enumerate(value):
+            spec = _human(f"{key}[{k}]", person)
+            if isinstance(spec, CrowdSpec):
+                raise ConfigError(f"{key}[{k}]", person, "one person's table")
+            people.append(spec)
+        return CrowdSpec(tuple(people))
     if not isinstance(value, Mapping):
         raise ConfigError(key, value, "a [human] table")
     kind = value.get("kind", "none")
@@ -475,7 +508,7 @@ class Scenario(Settings):
     human: HumanSpec = custom(
         NoHumanSpec(),
         _human,
-        'a [human] table (kind = "none", "scripted" or "vicon")',
+        'a [human] table (kind = "none", "scripted" or "vicon"), or [[human]] tables',
         bad={"nan": math.nan, "inf": math.inf, "wrong_type": 1, "out_of_range": {"kind": "x"}},
     )
     controller: dict[str, Any] = custom(

@@ -46,6 +46,10 @@ class SkeletonFrame:
     arrival : float
         Time [s] the frame reached the tracker (``stamp`` plus latency); frames are processed in
         arrival order and may arrive out of capture order.
+    body : int
+        The person's body id (body-tracking cameras give each person an id; ``0`` for one
+        person).  Ids are the same across cameras once the cell is set up (the simulated
+        cameras and the ROS 2 bridge give the person's index).
     """
 
     camera_id: str
@@ -54,6 +58,7 @@ class SkeletonFrame:
     quaternions: FloatArray
     valid: BoolArray
     arrival: float = float("nan")
+    body: int = 0
 
 
 def as_float64(frame: SkeletonFrame) -> SkeletonFrame:

@@ -5,8 +5,9 @@
 from __future__ import annotations
 
 import enum
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from types import MappingProxyType
 from typing import NamedTuple
 
 #: Reasons for which :meth:`~hrcsafe.tracking.bank.TrackerBank.process_or_drop` drops a frame
@@ -135,3 +136,20 @@ class TrackerCounters:
     orientations_rejected: int
     gates: GateCounts
     initialisations: int
+
+
+def summed_counters(counters: Sequence[TrackerCounters]) -> TrackerCounters:
+    """The counters of several banks (one per tracked person) added up."""
+    if len(counters) == 1:
+        return counters[0]
+    reasons: dict[str, int] = {}
+    for c in counters:
+        for k, v in c.drop_reasons.items():
+            reasons[k] = reasons.get(k, 0) + v
+    gates = GateCounts(*(sum(col) for col in zip(*(c.gates for c in counters), strict=True)))
+    ints = {
+        f.name: sum(getattr(c, f.name) for c in counters)
+        for f in fields(TrackerCounters)
+        if f.name not in ("drop_reasons", "gates")
+    }
+    return TrackerCounters(drop_reasons=MappingProxyType(reasons), gates=gates, **ints)
