@@ -65,6 +65,30 @@ def test_a_person_who_walks_up_comes_from_afar_and_arrives_before_the_reach() ->
     assert arrive <= d["acts_at_s"] + 1e-9
 
 
+def test_nobody_starts_inside_the_arm(variants) -> None:
+    from hrcsafe.geometry.capsules import min_capsule_distances
+    from hrcsafe.human.skeleton import default_skeleton
+    from hrcsafe.robot.model import RobotModel
+    from hrcsafe.sim.campaign import AROUND_START_CLEARANCE_M
+    from hrcsafe.sim.humans import build_human, joint_positions
+    from hrcsafe.sim.loop import build_path
+
+    base, vs = variants
+    robot, sk = RobotModel.load("ur5"), default_skeleton()
+    _, q0 = build_path(base, robot)
+    ra, rb = robot.capsules_at(q0)
+    for sc, _ in vs:
+        pos, valid = joint_positions(build_human(sc.human, sk, sc.robot.base.inverse()), 0.0)
+        hv = valid[sk.capsule_proximal] & valid[sk.capsule_distal]
+        ha = np.where(hv[:, None], pos[sk.capsule_proximal], 0.0)
+        hb = np.where(hv[:, None], pos[sk.capsule_distal], 0.0)
+        d = min_capsule_distances(
+            ra[None], rb[None], robot.capsules.radius, ha[None], hb[None], sk.capsule_radius,
+            hv[None],
+        )[0]  # fmt: skip
+        assert d[0] >= AROUND_START_CLEARANCE_M - 1e-9
+
+
 def test_every_run_lasts_until_the_task_can_be_done_after_the_person_left(variants) -> None:
     base, vs = variants
     for sc, d in vs:

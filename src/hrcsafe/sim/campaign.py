@@ -319,6 +319,37 @@ def _around_walk_out(
     return rows, _arrival(rows)
 
 
+#: Least clearance [m] between the person and the robot at the start of an ``around`` run
+#: (nobody stands inside the arm): a closer draw is drawn again.
+AROUND_START_CLEARANCE_M = 0.05
+
+
+def _check_start_clearance(base: Scenario, motion: Any, drawn: dict[str, Any]) -> None:
+    """Refuse (:class:`ConfigError`, so the draw is repeated) a person who would stand inside
+    or against the robot at ``t = 0`` (its start configuration on the path)."""
+    from hrcsafe.geometry.capsules import min_capsule_distances
+    from hrcsafe.human.skeleton import default_skeleton
+    from hrcsafe.sim.humans import joint_positions
+
+    robot, _, qs = _path_configurations_cached(base)
+    sk = default_skeleton()
+    pos, valid = joint_positions(motion, 0.0)
+    ra, rb = robot.capsules_at(qs[0])
+    hv = valid[sk.capsule_proximal] & valid[sk.capsule_distal]
+    ha = np.where(hv[:, None], pos[sk.capsule_proximal], 0.0)
+    hb = np.where(hv[:, None], pos[sk.capsule_distal], 0.0)
+    d = min_capsule_distances(
+        ra[None], rb[None], robot.capsules.radius, ha[None], hb[None], sk.capsule_radius, hv[None]
+    )[0]
+    if float(d[0]) < AROUND_START_CLEARANCE_M:
+        raise ConfigError(
+            "campaign variant",
+            drawn.get("stands_at_xy"),
+            f"a person at least {AROUND_START_CLEARANCE_M} m from the robot at the start "
+            f"(this draw: {float(d[0]):.3f} m)",
+        )
+
+
 def _arrival(rows: list[dict[str, Any]]) -> float:
     """When a walk of ``rows`` arrives at its last waypoint [s]."""
     t = 0.0
@@ -468,6 +499,7 @@ def _draw_variant(
         end = done if left is None else left
         raw["duration_s"] = max(base.duration_s, end + path.duration + AROUND_TAIL_S)
         drawn["person_done_s"] = round(done, 3)
+        _check_start_clearance(base, motion, drawn)
         if left is not None:
             drawn["person_left_s"] = round(left, 3)
         scenario = parse_scenario(_toml(raw), f"campaign:{raw['name']}")
