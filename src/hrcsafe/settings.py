@@ -124,9 +124,10 @@ class ControllerSettings(Settings):
         capsule of every other body part within reach (``hocbf`` and separation rows; see
         :mod:`hrcsafe.control.barriers`).
     fallback : {"graded", "paper"}
-        When the rows cannot all be met: ``graded`` solves the QP with a slack on every row,
-        weighted by how close its link is (the closest first), and pulls the rest toward braking;
-        ``paper`` scales the velocity by ``fallback_factor`` (Sec. 5.5).
+        When the rows cannot all be met: ``graded`` solves a QP on the separation rows that
+        decelerates every link's approach toward the person as fast as the joints allow (a
+        slack on each) and brakes the rest, never asking a link to move away; ``paper`` scales
+        the velocity by ``fallback_factor`` (Sec. 5.5).
     """
 
     section = "controller"

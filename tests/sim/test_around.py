@@ -130,6 +130,8 @@ def test_the_report_breaks_runs_down_per_link_and_counts_the_people_who_left() -
         "wrist_1": {"runs": 1, "contact_runs": 0, "robot_caused_contact_runs": 0},
     }
     assert out["person_left_runs"] == 2 and out["task_completion_rate_person_left"] == 0.5
+    assert out["robot_caused_variants"] == [1]
+    assert out["task_delay_s_median"] == pytest.approx(0.1)
 
 
 @pytest.mark.slow

@@ -15,15 +15,23 @@ What a variant randomises (see :func:`make_variant`):
   (20 % of the variants), a stuck-value window (10 %), outliers (up to 1 % of joints).
 
 The built-in scenario ``around`` draws its variants from a family of its own
-(:data:`FAMILIES`): a point on a random robot link (any of its capsules, at a random time of
-the nominal path, where the link then is), a person standing at a random azimuth 0.3-0.5 m
-from it (outside the robot's base), facing it and reaching for it with either hand, the
-target on the link's surface up to 5 cm inside the robot's way, at 0.4-2.0 m/s, holding
-0.3-2.0 s, the reach starting before the link gets there; two cameras in front of the person
+(:data:`FAMILIES`).  Three quarters are scripted people: a point on a random robot link (any
+of its capsules, at a random time of the nominal path, where the link then is), a person
+standing at a random azimuth 0.3-0.5 m from it (outside the robot's base), facing it and
+reaching for it with either hand, the target on the link's surface up to 5 cm inside the
+robot's way, at 0.4-2.0 m/s, holding 0.3-2.0 s, the reach starting before the link gets there.
+A quarter are recorded people: 4-8 s of any recording, the pelvis 0.55-0.9 m from the base at
+any azimuth, heading up to 60 degrees off facing it.  Half of the people walk up first (from
+1.5-2.2 m away, arriving just before they act, later when the walk takes longer), 80 % walk
+away afterwards (to at least 2 m from the base), at 1.0-2.0 m/s; a draw with the person within
+5 cm of the robot at the start is drawn again.  Two cameras stand in front of the person
 (40-70 degrees to either side, 2.5-3 m away); each run lasts until the task could be done at
-nominal speed after the hand is back at rest, plus 1 s.  The report then breaks the runs down
-per robot link (``by_robot_link``: the link closest at the smallest separation) and gives the
-completion of the runs in which the person left (``task_completion_rate_person_left``).
+nominal speed after the person left (or, for one who stays, after their motion), plus 1 s.
+The report then breaks the runs down per robot link (``by_robot_link``: the link closest at
+the smallest separation), lists the variants with robot-caused contact
+(``robot_caused_variants``: replay them from ``--out``) and gives the completion of the runs
+in which the person left (``task_completion_rate_person_left``) and the median delay
+(``task_delay_s_median``: task time minus the nominal).
 
 Every run with a contact or a QP failure is saved as a standalone scenario file (``--out``) that
 ``hrcsafe run FILE --controller NAME`` replays exactly.
@@ -592,6 +600,7 @@ def aggregate(records: Sequence[RunRecord], controllers: Sequence[str]) -> dict[
             "qp_failure_runs": int(sum(s["qp_failures"] > 0 for s in sums)),
             "by_human_speed_mps": buckets,
             "by_robot_link": dict(sorted(links.items())),
+            "robot_caused_variants": [r.index for k, r in enumerate(records) if robot[k]],
             "person_left_runs": len(left),
             "task_completion_rate_person_left": (
                 float(np.mean([done[k] for k in left])) if left else None
