@@ -381,14 +381,18 @@ def _time_cvxpy(
     damping: float,
     n: int,
 ) -> tuple[FloatArray, str, float]:
-    """The reference: the QP of eq. 17 as a CVXPY parametrised problem (DPP), default solver.
+    r"""The reference: the QP of eq. 17 as a CVXPY parametrised problem (DPP), default solver.
+
+    A parametrised problem has fixed dimensions, and the number of rows varies (body-part rows
+    come and go): every record's rows are padded to the largest count with rows that always
+    hold (:math:`0 \le 1`).
 
     Returns the times [us], the solver's name and the largest difference to DAQP's solution.
     """
     import cvxpy as cp
 
     J0, _, _, p0 = records[0]
-    nv, m = p0.n, p0.m
+    nv, m = p0.n, max(r[3].m for r in records)
     x = cp.Variable(nv)
     J = cp.Parameter((J0.shape[0], nv))
     b = cp.Parameter(J0.shape[0])
@@ -415,8 +419,8 @@ def _time_cvxpy(
         lb.value = p.lb
         ub.value = p.ub
         if A is not None and upper is not None:
-            A.value = p.A
-            upper.value = p.upper
+            A.value = np.vstack([p.A, np.zeros((m - p.m, nv))])
+            upper.value = np.concatenate([p.upper, np.ones(m - p.m)])
         problem.solve()
         t1 = clock()
         if k >= warm:

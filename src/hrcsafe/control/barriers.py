@@ -48,7 +48,7 @@ margin; the rows of the closest capsules come first, one per link, in link order
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -199,6 +199,9 @@ class CapsuleBarrier:
         # capsule tables of 1, 2, ... stacked people: (proximal, distal, radius)
         self._people: dict[int, tuple[IntArray, IntArray, FloatArray]] = {}
         names = skeleton.capsule_names
+        self._parts_cache: dict[int, dict[tuple[int, int], Any]] = {}
+        self._part_of_cache: dict[int, IntArray] = {}
+        self._part_of = np.zeros(0, dtype=np.int64)
         self.parts: tuple[tuple[str, IntArray], ...] = ()
         if parts:
             self.parts = tuple(
@@ -240,21 +243,44 @@ class CapsuleBarrier:
         prox, dist, r_human = self.capsule_tables(human.positions.shape[0])
         r_human = inflated_radii(r_human, prox, dist, human)
         base = self._kernel_rows(kin, human, prox, dist, r_human, self.row_names)
-        if not self.parts or not base.n:
+        # every other part is at least as far from a link as its closest capsule
+        if not self.parts or not base.n or float(base.h.min()) > PART_ROW_RANGE:
             return base
         blocks = [base]
-        n_caps = self.skeleton.n_capsules
-        for person in range(prox.shape[0] // n_caps):
-            for part, caps in self.parts:
-                g = caps + person * n_caps
-                names = tuple(f"{nm}:{part}" for nm in self.row_names)
-                rows = self._kernel_rows(kin, human, prox[g], dist[g], r_human[g], names)
-                if not rows.n:
-                    continue
-                keep = (rows.h <= PART_ROW_RANGE) & ~np.isin(base.human_capsule, g)
-                if keep.any():
-                    blocks.append(_take(rows, keep, g))
+        tables = self._part_tables(prox, dist)
+        # the body part (and person) of each link's closest capsule: its part has its row
+        closest_part = self._part_of[base.human_capsule]
+        for (person, k), (g, g_prox, g_dist, names) in tables.items():
+            rows = self._kernel_rows(kin, human, g_prox, g_dist, r_human[g], names)
+            if not rows.n:
+                continue
+            keep = (rows.h <= PART_ROW_RANGE) & (closest_part != person * len(self.parts) + k)
+            if keep.any():
+                blocks.append(_take(rows, keep, g))
         return blocks[0] if len(blocks) == 1 else _concatenate(blocks)
+
+    def _part_tables(
+        self, prox: IntArray, dist: IntArray
+    ) -> dict[tuple[int, int], tuple[IntArray, IntArray, IntArray, tuple[str, ...]]]:
+        """Per (person, part): its capsules, their proximal and distal joints and the row
+        names (computed once per number of people); and ``_part_of``, each capsule's
+        ``person * n_parts + part`` (-1: in no part)."""
+        n_caps = self.skeleton.n_capsules
+        people = prox.shape[0] // n_caps
+        tables = self._parts_cache.get(people)
+        if tables is None:
+            tables = {}
+            part_of = np.full(people * n_caps, -1, dtype=np.int64)
+            for person in range(people):
+                for k, (part, caps) in enumerate(self.parts):
+                    g = caps + person * n_caps
+                    part_of[g] = person * len(self.parts) + k
+                    names = tuple(f"{nm}:{part}" for nm in self.row_names)
+                    tables[(person, k)] = (g, prox[g].copy(), dist[g].copy(), names)
+            self._parts_cache[people] = tables
+            self._part_of_cache[people] = part_of
+        self._part_of = self._part_of_cache[people]
+        return tables
 
     def _kernel_rows(
         self,
