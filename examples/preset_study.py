@@ -10,16 +10,21 @@ import json
 from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.scenario import load_scenario
 
+#: The barrier's own settings are studied with the braking check off (the barrier alone:
+#: with the check on, the arm slows near the hand whatever the barrier does).
+ALONE = {"braking_check": False}
+
 VARIANTS: list[tuple[str, str, dict]] = [
     ("default", "default", {}),
-    ("default, midpoint control points", "default", {"control_point": "midpoint"}),
-    ("default, paper barrier (eq. 10)", "default", {"barrier": "paper"}),
-    ("default, 25 Hz optimizer", "default", {"period": 0.04}),
-    ("default, alpha = 1.4 rad/s^2", "default", {"alpha": 1.4}),
+    ("default, braking check off (the barrier alone)", "default", ALONE),
+    ("barrier alone, midpoint control points", "default", {**ALONE, "control_point": "midpoint"}),
+    ("barrier alone, paper barrier (eq. 10)", "default", {**ALONE, "barrier": "paper"}),
+    ("barrier alone, 25 Hz optimizer", "default", {**ALONE, "period": 0.04}),
+    ("barrier alone, alpha = 1.4 rad/s^2", "default", {**ALONE, "alpha": 1.4}),
     (
-        "default, Table 1 PD gains",
+        "barrier alone, Table 1 PD gains",
         "default",
-        {"kp": [20, 20, 20, 10, 10, 10], "kd": [20, 20, 20, 10, 10, 10]},
+        {**ALONE, "kp": [20, 20, 20, 10, 10, 10], "kd": [20, 20, 20, 10, 10, 10]},
     ),
     ("paper (Table 1)", "paper", {}),
     ("paper, closest control points", "paper", {"control_point": "closest"}),

@@ -35,6 +35,7 @@ LAYERS = {
     "experiments": 7,
     "bench": 7,
     "cli": 8,
+    "__main__": 9,
 }
 #: What the runtime must never load (it is the safety core; these are its clients).
 CLIENTS = ("hrcsafe.sim", "hrcsafe.report", "hrcsafe.experiments", "hrcsafe.bench", "hrcsafe.cli")

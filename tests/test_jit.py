@@ -124,15 +124,23 @@ def test_an_edited_helper_in_another_module_is_recompiled(tmp_path: Path) -> Non
     probe.write_text(_PROBE)
     env = {"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
 
+    errs: list[str] = []
+
     def run() -> tuple[float, int]:
-        out = subprocess.run(
+        proc = subprocess.run(
             [sys.executable, str(probe)], env=env, capture_output=True, text=True, check=True
-        ).stdout.split()
+        )
+        errs.append(proc.stderr)
+        out = proc.stdout.split()
         return float(out[0]), int(out[1])
 
     d0, hits0 = run()
     d1, hits1 = run()
     assert (hits0, hits1) == (0, 1)  # compiled, then loaded from the cache
+    # compiling, stderr says so (which kernel of how many); loading from the cache, nothing
+    total = _jit._PROGRESS.count_kernels()
+    assert "hrcsafe: compiling kernel " in errs[0] and f"/{total}: " in errs[0]
+    assert "compiling" not in errs[1]
     assert d1 == d0
     kernels = tmp_path / "hrcsafe" / "geometry" / "_kernels.py"
     text = kernels.read_text()

@@ -20,6 +20,9 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+import os
+import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -135,18 +138,76 @@ class _KernelCache(caching.FunctionCache):
     _impl_class = _CacheImpl
 
 
+#: A kernel that takes longer than this [s] to load is being compiled: stderr says so (a
+#: cached kernel loads in milliseconds; the first one also pays numba's start-up, hence the
+#: longer wait for it).
+COMPILE_NOTICE_S = 1.0
+FIRST_COMPILE_NOTICE_S = 2.5
+
+
+class _Progress:
+    """Which kernel of how many is being loaded, and whether stderr has been told that the
+    first run compiles them."""
+
+    def __init__(self) -> None:
+        self.done = 0
+        self.total = 0
+        self.told = False
+
+    def count_kernels(self) -> int:
+        """The number of ``@kernel`` entry points in the package (a static count)."""
+        if not self.total:
+            self.total = sum(
+                f.read_text(encoding="utf-8").count("\n@kernel(")
+                for f in _PACKAGE.rglob("_kernels.py")
+            )
+        return self.total
+
+    def notice(self, name: str) -> None:
+        if os.environ.get("HRCSAFE_QUIET_COMPILE"):
+            return
+        total = max(self.count_kernels(), self.done + 1)
+        if not self.told:
+            self.told = True
+            print(
+                "hrcsafe: compiling its kernels (once after an install or an upgrade; "
+                "later runs load them from the cache)",
+                file=sys.stderr,
+                flush=True,
+            )
+        print(
+            f"hrcsafe: compiling kernel {self.done + 1}/{total}: {name}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+_PROGRESS = _Progress()
+
+
 def kernel(signature: Any) -> Callable[[F], F]:
     """Compile a function now for ``signature`` (a numba signature), cached on disk.
 
     The dispatcher accepts only that signature (arrays of any layout where the signature says
-    ``"A"``); its cache entry is stamped with :func:`source_stamp` of its module.
+    ``"A"``); its cache entry is stamped with :func:`source_stamp` of its module.  A kernel
+    that is not in the cache takes seconds to compile: after :data:`COMPILE_NOTICE_S` stderr
+    says which one of how many is compiling (with ``HRCSAFE_QUIET_COMPILE=1``, nothing).
     """
 
     def wrap(func: F) -> F:
         disp: Any = numba.njit(func)
         disp._cache = _KernelCache(func)  # what Dispatcher.enable_caching() sets
-        with typeinfer.register_dispatcher(disp):
-            disp.compile(signature)
+        name = f"{func.__module__.removeprefix('hrcsafe.')}.{func.__name__}"
+        wait = FIRST_COMPILE_NOTICE_S if _PROGRESS.done == 0 else COMPILE_NOTICE_S
+        timer = threading.Timer(wait, _PROGRESS.notice, args=(name,))
+        timer.daemon = True
+        timer.start()
+        try:
+            with typeinfer.register_dispatcher(disp):
+                disp.compile(signature)
+        finally:
+            timer.cancel()
+            _PROGRESS.done += 1
         disp.disable_compile()
         return disp
 

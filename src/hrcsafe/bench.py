@@ -103,6 +103,7 @@ BENCH_KEYS = (
     "scaling",
     "memory",
     "startup",
+    "cold_start_s",
     "gc",
     "targets",
 )
@@ -572,6 +573,31 @@ def _startup() -> dict[str, float]:
     return {"import_dependencies_s": deps, "import_hrcsafe_kernels_s": pkg}
 
 
+def _first_demo(cold: bool) -> float:
+    """Wall time [s] of ``hrcsafe demo`` (cameras, its report written) in a fresh process:
+    with an empty kernel cache (``cold``: what the first run after ``pip install`` pays, every
+    kernel compiled) or with the cache the package already has."""
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory(prefix="hrcsafe-bench-") as tmp:
+        if cold:
+            env["NUMBA_CACHE_DIR"] = os.path.join(tmp, "kernels")
+        cmd = [
+            sys.executable,
+            "-m",
+            "hrcsafe",
+            "demo",
+            "--quiet",
+            "--out",
+            os.path.join(tmp, "demo"),
+        ]
+        t0 = time.perf_counter()
+        try:
+            subprocess.run(cmd, capture_output=True, timeout=900, env=env, check=True)
+        except subprocess.SubprocessError:
+            return float("nan")
+        return time.perf_counter() - t0
+
+
 # ------------------------------------------------------------------------ the benchmark
 
 
@@ -587,7 +613,7 @@ def run_bench(quick: bool = False, progress: ProgressFn | None = None) -> dict[s
         Called as ``progress(stage, fraction)`` when a stage starts.
     """
     sz = _QUICK if quick else _FULL
-    stages = 11
+    stages = 11 if quick else 12
     done = [0]
 
     def stage(name: str) -> None:
@@ -689,6 +715,12 @@ def run_bench(quick: bool = False, progress: ProgressFn | None = None) -> dict[s
         stage("memory and start-up")
         res["memory"] = _peak_memory(sz.demo_s)
         res["startup"] = _startup()
+        if quick:
+            res["cold_start_s"] = None  # a minute of compiling: the full benchmark only
+        else:
+            stage("the first hrcsafe demo: an empty kernel cache")
+            res["cold_start_s"] = _first_demo(cold=True)
+            res["startup"]["warm_demo_s"] = _first_demo(cold=False)
     res["targets"] = _targets(res)
     if progress is not None:
         progress("done", 1.0)
@@ -724,6 +756,9 @@ def _targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
         "people_cost_at_most_linear": (people["8"]["median"] / people["1"]["median"], p_growth),
         "camera_cost_at_most_linear": (cams["4"]["median"] / cams["1"]["median"], c_growth),
     }
+    cold = r.get("cold_start_s")
+    if cold is not None:
+        checks["cold_start_le_20s"] = (cold, cold <= 20.0)
     return {k: {"value": float(v), "met": bool(ok)} for k, (v, ok) in checks.items()}
 
 
@@ -776,6 +811,9 @@ def format_table(result: dict[str, Any]) -> str:
         f" {m['process_peak_rss_mb']:.0f} MB process RSS",
         f"  start-up (fresh interpreter)       {st['import_dependencies_s']:.2f} s dependencies"
         f" + {st['import_hrcsafe_kernels_s']:.2f} s hrcsafe (cached kernels)",
+        "  first hrcsafe demo, empty cache    "
+        + ("not measured (--quick)" if r["cold_start_s"] is None else f"{r['cold_start_s']:.1f} s")
+        + (f" (cached: {st['warm_demo_s']:.1f} s)" if "warm_demo_s" in st else ""),
         f"  GC collections during the cycles   {r['gc']['collections_during_cycles']}",
         "",
         "  targets:",

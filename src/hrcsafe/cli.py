@@ -26,6 +26,7 @@ The contract of every command:
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import logging
 import os
@@ -152,6 +153,45 @@ def _int_in(lo: int, hi: int) -> Callable[[str], int]:
     return parse
 
 
+def _setting(text: str) -> tuple[str, Any]:
+    """An argparse ``type``: ``TABLE.KEY=VALUE`` (the value in TOML: ``false``, ``0.2``,
+    ``"cameras"``, ``[1, 2]``; a bare word is a string)."""
+    import tomllib
+
+    key, sep, value = text.partition("=")
+    parts = key.strip().split(".")
+    if not sep or not all(p.strip() for p in parts) or len(parts) > 3:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is invalid: expected TABLE.KEY=VALUE (for instance "
+            "controller.braking_check=false or tracking.mode=cameras)"
+        )
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()
+    return key.strip(), parsed
+
+
+def _with_settings(scenario: Any, settings: list[tuple[str, Any]] | None) -> Any:
+    """``scenario`` with the ``--set`` values in place, parsed and checked again (an unknown
+    key or a bad value is the scenario's ``ConfigError``, naming the key)."""
+    if not settings:
+        return scenario
+    from hrcsafe.sim.scenario import parse_data
+
+    raw = copy.deepcopy(scenario.raw)
+    for key, value in settings:
+        *tables, name = key.split(".")
+        node = raw
+        for t in tables:
+            child = node.setdefault(t, {})
+            if not isinstance(child, dict):
+                raise ConfigError(key, value, f"a key of a table ({t!r} is not a table)")
+            node = child
+        node[name] = value
+    return parse_data(raw, f"{scenario.source} with --set")
+
+
 def _out_dir(text: str) -> str:
     """An argparse ``type``: a non-empty folder path."""
     if not text.strip() or "\0" in text:
@@ -200,29 +240,90 @@ def _run(args: argparse.Namespace, scenario_name: str) -> int:
     from hrcsafe.sim.loop import simulate
     from hrcsafe.sim.scenario import load_scenario
 
-    scenario = load_scenario(scenario_name)
+    scenario = _with_settings(load_scenario(scenario_name), args.set)
     cb, prog = _progress_factory(not args.quiet and sys.stderr.isatty(), scenario.name)
+    log = _mcap_log(args.log, scenario, args)
     try:
         result = simulate(
-            scenario, args.controller, args.preset, perception=args.perception, progress=cb
+            scenario,
+            args.controller,
+            args.preset,
+            perception=args.perception,
+            progress=cb,
+            observers=() if log is None else (log,),
         )
     finally:
         if prog is not None:
             prog.stop()
+        if log is not None:
+            log.close()
+
+    written: list[Path] = []
 
     def write(out: Path) -> None:
         from hrcsafe.report.output import write_run
 
         files = write_run(out, scenario, result)
         _write_report(out, scenario, {result.summary["controller"]: result}, [files])
+        written.append(out / "report.html")
 
     def show() -> None:
         if args.json:
             print(json.dumps(result.summary, sort_keys=False))
         else:
             _print_summary(result.summary)
+        if written:
+            # the way to the figures and the 3-D replay (stderr: stdout stays one JSON object)
+            print(f"report: {written[0].resolve()}", file=sys.stderr if args.json else sys.stdout)
 
     return _finish(args.out, write, show)
+
+
+def _mcap_log(path: str | None, scenario: Any, args: argparse.Namespace) -> Any:
+    """The ``--log`` MCAP observer of a run (``None`` without ``--log``)."""
+    if not path:
+        return None
+    from hrcsafe.human.skeleton import default_skeleton
+    from hrcsafe.io.mcap_log import McapLog
+    from hrcsafe.io.mcap_replay import settings_record
+    from hrcsafe.robot.model import RobotModel
+    from hrcsafe.settings import controller_settings
+
+    robot = RobotModel.load(scenario.robot.name, scenario.robot.capsule_file or None)
+    meta = {
+        "scenario": scenario.name,
+        "controller": args.controller,
+        "preset": args.preset,
+        "robot": scenario.robot.name,
+        "capsule_file": scenario.robot.capsule_file or "",
+        "path_speed": repr(float(scenario.path.speed)),
+        "controller_settings": settings_record(
+            controller_settings(args.preset, scenario.controller)
+        ),
+    }
+    return McapLog(path, robot, default_skeleton(), metadata=meta)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from hrcsafe.io.mcap_replay import replay
+
+    overrides: dict[str, Any] = {}
+    for key, value in args.set or []:
+        table, _, name = key.partition(".")
+        if table != "controller" or not name or "." in name:
+            raise ConfigError(key, value, "a controller setting (controller.KEY=VALUE)")
+        overrides[name] = value
+    res = replay(args.log, args.controller, overrides or None)
+    out = res._asdict()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(
+            f"replayed {res.cycles} cycles of {args.log} through {res.controller} "
+            f"({res.skipped} without a joint state skipped): largest difference "
+            f"{res.max_abs_diff:.3g} rad/s^2, {res.mode_mismatches} cycles in another mode"
+        )
+    return EXIT_OK
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
@@ -250,7 +351,7 @@ def _compare(args: argparse.Namespace) -> int:
     from hrcsafe.sim.compare import COMPARE_KEYS, compare, comparison_summary, parse_controllers
     from hrcsafe.sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = _with_settings(load_scenario(args.scenario), args.set)
     names = parse_controllers(args.controllers)
     cb, prog = _progress_factory(not args.quiet and sys.stderr.isatty(), scenario.name)
     try:
@@ -325,7 +426,7 @@ def _campaign(args: argparse.Namespace) -> int:
     from hrcsafe.sim.scenario import load_scenario
 
     _check_backend(args.backend, args.address)
-    scenario = load_scenario(args.scenario)
+    scenario = _with_settings(load_scenario(args.scenario), args.set)
     names = parse_controllers(args.controllers)
     out = Path(args.out) if args.out else None
     if out is not None:
@@ -547,7 +648,11 @@ def _add_verbose(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_options(p: argparse.ArgumentParser) -> None:
+#: Where ``hrcsafe demo`` writes its report unless ``--out`` says otherwise.
+DEMO_OUT = "hrcsafe-demo"
+
+
+def _add_run_options(p: argparse.ArgumentParser, demo: bool = False) -> None:
     p.add_argument(
         "--controller",
         default="cbf",
@@ -563,17 +668,46 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--perception",
-        default=None,
+        default="cameras" if demo else None,
         choices=["ground_truth", "cameras"],
         help="human input: true capsules or the camera tracking chain "
-        "(default: the scenario's tracking.mode)",
+        + (
+            "(default: cameras, the paper's whole system: two simulated cameras, calibration, "
+            "the filter bank and Skeleton Bones)"
+            if demo
+            else "(default: the scenario's tracking.mode)"
+        ),
     )
     p.add_argument(
-        "--out", default=None, type=_out_dir, help="directory for the run's data and figures"
+        "--out",
+        default=DEMO_OUT if demo else None,
+        type=_out_dir,
+        help="directory for the run's data, figures and report.html"
+        + (f" (default: ./{DEMO_OUT})" if demo else ""),
+    )
+    p.add_argument(
+        "--log",
+        default=None,
+        type=_out_dir,
+        metavar="FILE.mcap",
+        help="write every cycle (joint states, commands, the human state, barrier rows, the "
+        "3-D scene) to an MCAP file that Foxglove opens (hrcsafe.io.mcap_log)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_set(p)
     _add_verbose(p)
+
+
+def _add_set(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        type=_setting,
+        metavar="TABLE.KEY=VALUE",
+        help="change one scenario setting (repeatable; docs/scenarios.md lists the keys), "
+        "for instance --set controller.braking_check=false",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -592,7 +726,7 @@ def build_parser() -> argparse.ArgumentParser:
     seed = _int_in(0, SEED_LIMIT - 1)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help="the paper's Section 7.2 experiment in simulation")
-    _add_run_options(p)
+    _add_run_options(p, demo=True)
     p = sub.add_parser("run", help="run a scenario (a TOML file or a built-in name)")
     p.add_argument("scenario")
     _add_run_options(p)
@@ -610,6 +744,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_set(p)
     _add_verbose(p)
     p = sub.add_parser("campaign", help="Monte Carlo safety campaign over randomised variants")
     p.add_argument("scenario")
@@ -651,6 +786,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_set(p)
     _add_verbose(p)
     p = sub.add_parser(
         "validate-tracking",
@@ -669,6 +805,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer cycles and shorter runs")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _add_verbose(p)
+    p = sub.add_parser(
+        "replay", help="re-run the safety filter on an MCAP log's inputs, compare the commands"
+    )
+    p.add_argument("log", help="an MCAP file written with --log")
+    p.add_argument(
+        "--controller",
+        default=None,
+        choices=["cbf", "ssm", "zones", "none"],
+        help="replay through another controller (default: the log's)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        type=_setting,
+        metavar="controller.KEY=VALUE",
+        help="replay with a controller setting changed (repeatable)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    _add_verbose(p)
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
     _add_verbose(p)
@@ -677,6 +832,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "demo": lambda args: _run(args, "demo"),
+    "replay": _replay,
     "run": lambda args: _run(args, args.scenario),
     "compare": _compare,
     "campaign": _campaign,

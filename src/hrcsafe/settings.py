@@ -118,7 +118,11 @@ class ControllerSettings(Settings):
         Check every command a second time, on its own code path
         (:class:`~hrcsafe.runtime.braking_check.BrakingCheck`): braking after it must keep every
         robot capsule clear of where each body part can be (``human_speed`` times
-        ``reaction_time`` plus the stopping time), or the robot brakes now (``cbf`` only).
+        ``reaction_time`` plus the time into the braking), or the command is blended toward
+        braking as far as it takes, or the robot brakes now (``cbf`` only).  On by default:
+        it is what keeps a person at up to ``human_speed`` from meeting a link still moving
+        toward them, at a price in task time (``docs/safety.md`` section 9); the ``paper``
+        preset has it off.
     body_parts : bool
         Besides each link's row toward its closest capsule (eq. 8), a row toward the closest
         capsule of every other body part within reach (``hocbf`` and separation rows; see
@@ -163,7 +167,7 @@ class ControllerSettings(Settings):
     human_speed: float = number(2.0, lo=0.0, hi=10.0, unit="m/s")
     reaction_time: float = number(0.1, lo=0.0, hi=1.0, unit="s")
     approach_deceleration: float = number(5.0, lo=0.1, hi=100.0, unit="m/s^2")
-    braking_check: bool = flag(False)
+    braking_check: bool = flag(True)
     body_parts: bool = flag(True)
     fallback: FallbackKind = choice("graded", options=("graded", "paper"))
 
@@ -246,6 +250,7 @@ PAPER_CONTROLLER = ControllerSettings(
     feedforward=False,
     governor=False,
     separation=False,
+    braking_check=False,
     body_parts=False,
     fallback="paper",
 )

@@ -435,3 +435,54 @@ def test_random_arguments_never_give_a_traceback(
     assert "Traceback" not in captured.err, argv
     if code == 2 and not captured.err.startswith("usage:"):
         _one_line(captured.err)
+
+
+def test_set_changes_a_scenario_setting_and_names_a_bad_key(
+    tmp_path: Path, tiny_file: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    seen: list[Any] = []
+
+    def simulate(scenario: Any, controller: str = "cbf", *args: Any, **kwargs: Any) -> Any:
+        seen.append(scenario)
+        raise KeyboardInterrupt  # stop after the scenario reached the simulator
+
+    monkeypatch.setattr(hrcsafe.sim.loop, "simulate", simulate)
+    argv = ["run", str(tiny_file), "--quiet", "--set", "controller.braking_check=false"]
+    main([*argv, "--set", "tracking.mode=cameras", "--set", "duration_s=0.25"])
+    capsys.readouterr()
+    sc = seen[-1]
+    assert sc.controller["braking_check"] is False
+    assert sc.tracking.mode == "cameras" and sc.duration_s == 0.25
+    # a bad key or value is the scenario's one-line error, naming the key
+    assert main(["run", str(tiny_file), "--quiet", "--set", "controller.nokey=1"]) == 2
+    assert "controller.nokey" in _one_line(capsys.readouterr().err)
+    assert main(["run", str(tiny_file), "--quiet", "--set", "controller.alpha=-1"]) == 2
+    assert "controller.alpha" in _one_line(capsys.readouterr().err)
+    assert "TABLE.KEY=VALUE" in _usage_error(capsys, ["run", "demo", "--set", "controller"])
+
+
+def test_the_demo_runs_the_cameras_and_writes_its_report_by_default(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch, stub_simulate
+) -> None:
+    """``hrcsafe demo``: the paper's whole system (cameras) unless told otherwise, the report
+    in ./hrcsafe-demo, and its path printed at the end."""
+    asked: list[Any] = []
+    real = hrcsafe.sim.loop.simulate
+
+    def simulate(scenario: Any, controller: str = "cbf", *args: Any, **kwargs: Any) -> Any:
+        asked.append(kwargs.get("perception"))
+        return real(scenario, controller, *args, **kwargs)
+
+    monkeypatch.setattr(hrcsafe.sim.loop, "simulate", simulate)
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    report = (tmp_path / "hrcsafe-demo" / "report.html").resolve()
+    assert report.is_file()
+    assert out.strip().splitlines()[-1] == f"report: {report}"
+    assert asked == ["cameras"]
+    # with --json the path goes to stderr and stdout stays one JSON object
+    assert main(["demo", "--quiet", "--json", "--perception", "ground_truth"]) == 0
+    captured = capsys.readouterr()
+    json.loads(captured.out)
+    assert f"report: {report}" in captured.err and asked[-1] == "ground_truth"

@@ -17,6 +17,8 @@ from hrcsafe.errors import ConfigError
 from hrcsafe.sim.compare import compare, comparison_summary, parse_controllers
 from hrcsafe.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # closed-loop comparisons
+
 
 def test_protective_separation_hand_computed() -> None:
     s = SsmSettings(
@@ -61,7 +63,7 @@ def test_parse_controllers() -> None:
 
 @pytest.fixture(scope="module")
 def runs():
-    sc = load_scenario("demo").with_changes(duration_s=4.5)
+    sc = load_scenario("demo")
     return sc, compare(sc, ["cbf", "ssm", "zones", "none"])
 
 
@@ -81,7 +83,7 @@ def test_compare_identical_inputs_and_outcomes(runs) -> None:
     assert s["ssm"]["path_deviation_max_m"] < 0.02
     assert s["ssm"]["stopped_s"] > s["cbf"]["stopped_s"] + 1.0
     assert s["cbf"]["task_completed"]
-    assert s["cbf"]["task_time_s"] <= 1.15 * s["cbf"]["nominal_task_time_s"]
+    assert not s["ssm"]["task_completed"] or s["cbf"]["task_time_s"] < s["ssm"]["task_time_s"]
 
 
 def test_bad_baseline_settings(runs) -> None:

@@ -20,6 +20,8 @@ from hrcsafe.robot.model import RobotModel
 from hrcsafe.sim.loop import RunResult, simulate
 from hrcsafe.sim.scenario import Scenario, load_scenario
 
+pytestmark = pytest.mark.slow  # reports of closed-loop runs
+
 DURATION = 2.0
 CHROMIUM_ARGS = [
     "--headless",

@@ -100,7 +100,8 @@ def test_a_closed_loop_that_hits_the_hand_without_the_filter_is_clear_with_the_c
             d = np.linalg.norm(p_h - (a + t[:, None] * seg), axis=1) - ur5.capsules.radius - 0.06
             closest = min(closest, float(d.min()))
         if check:
-            assert closest > 0.05 and filt.braking_check_stops > 0
+            assert closest > 0.05
+            assert filt.braking_check_stops + filt.braking_check_slowdowns > 0
         else:
             assert closest < 0.0
 
@@ -111,3 +112,84 @@ def test_bad_parameters_are_refused(ur5: RobotModel) -> None:
             BrakingCheck(ur5, SK, *args)
     with pytest.raises(ValueError):
         BrakingCheck(ur5, SK, 2.0, 0.1, 15.0, samples=0)
+
+
+def test_every_command_that_leaves_the_filter_passes_the_check_or_brakes(ur5: RobotModel) -> None:
+    """Driven into a hand that rests ahead, the filter blends refused commands toward braking
+    (the robot slows instead of braking hard) and every command it sends is one the check
+    passes, or the brake."""
+    qd_cmd, tip = _toward(ur5, 0.5)
+    p_h = tip + np.array([0.5, 0.0, 0.0])
+    s = controller_settings("default")
+    filt, _ = build_controller("cbf", ur5, SK, s, path_speed=0.5)
+    check = filt.braking_check
+    assert check is not None
+    q, qd = Q.copy(), np.zeros(6)
+    modes = set()
+    for k in range(400):
+        human = hand_person(p_h, t=k * s.period)
+        out = filt.step(k * s.period, q, qd, human, JointVelocity(qd_cmd))
+        modes.add(out.mode)
+        if out.mode != "brake":
+            assert check.check(q, qd, out.qdd, s.period, human).ok
+        qd = np.clip(qd + out.qdd * s.period, -ur5.qd_limit, ur5.qd_limit)
+        q = q + qd * s.period
+    assert filt.braking_check_slowdowns > 0 and "qp" in modes
+
+
+def test_the_clearance_is_the_reference_sweep_less_the_growth_at_each_instant(
+    ur5: RobotModel,
+) -> None:
+    """The check against its reference form, pair by pair: at sample j of the braking (time
+    tau_j), every robot capsule grown by how far its points move in half an interval, against
+    every body capsule grown by v_H (T_r + dt + min(tau_j + dtau / 2, T_s))."""
+    from hrcsafe.geometry.capsules import capsule_pair_distances
+    from hrcsafe.human.state import inflated_radii
+
+    check = BrakingCheck(ur5, SK, 2.0, 0.1, 15.0, samples=6)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        qd = rng.uniform(-1.5, 1.5, 6)
+        qdd = rng.uniform(-5.0, 5.0, 6)
+        _, tip = _toward(ur5, 0.5)
+        human = hand_person(tip + rng.uniform(-0.6, 0.6, 3))
+        res = check.check(Q, qd, qdd, 0.002, human)
+        q1 = Q + qd * 0.002 + 0.5 * qdd * 0.002**2
+        qd1 = qd + qdd * 0.002
+        traj, t_stop = check.braking_trajectory(q1, qd1)
+        step = t_stop / 6
+        between = 0.5 * step * (ur5.chain_mask @ np.abs(qd1)) * check.reach
+        prox, dist = SK.capsule_proximal, SK.capsule_distal
+        hr = inflated_radii(SK.capsule_radius, prox, dist, human)
+        best = np.inf
+        for j, qj in enumerate(traj):
+            a, b = ur5.capsules_at(qj)
+            pairs = capsule_pair_distances(
+                a,
+                b,
+                ur5.capsules.radius + between,
+                human.positions[prox],
+                human.positions[dist],
+                hr,
+            )
+            tau = min(j * step + 0.5 * step, t_stop)
+            best = min(best, float(pairs.distance.min()) - 2.0 * (0.1 + 0.002 + tau))
+        np.testing.assert_allclose(res.clearance, best, atol=1e-9)
+        assert res.ok == (best > 0.0)
+
+
+def test_reusing_the_cycles_capsules_changes_nothing_and_is_never_stale(ur5: RobotModel) -> None:
+    """Checking blends of one cycle's state with ``reuse`` gives what a fresh check gives;
+    without ``reuse`` a state whose arrays changed in place is read again."""
+    check = BrakingCheck(ur5, SK, 2.0, 0.1, 15.0)
+    qd, tip = _toward(ur5, 0.5)
+    human = hand_person(tip + np.array([0.45, 0.0, 0.0]))
+    first = check.check(Q, qd, np.zeros(6), 0.002, human)
+    for share in (0.25, 0.5, 0.75):
+        qdd = -share * 15.0 * np.sign(qd)
+        assert check.check(Q, qd, qdd, 0.002, human, reuse=True) == BrakingCheck(
+            ur5, SK, 2.0, 0.1, 15.0
+        ).check(Q, qd, qdd, 0.002, human)
+    human.positions[:] += np.array([5.0, 0.0, 0.0])  # the same object, moved far away
+    moved = check.check(Q, qd, np.zeros(6), 0.002, human)
+    assert moved.ok and moved.clearance > first.clearance + 4.0

@@ -476,3 +476,41 @@ def test_the_estimator_counts_hidden_part_estimates(ur5: RobotModel) -> None:
     s = only.estimate(t, Q0)
     assert s.valid and s.inflation is None and s.reason == ""
     assert only.counters.hidden_part_estimates == 0
+
+
+def test_a_track_restarted_on_an_outlier_is_hidden_not_followed(ur5: RobotModel) -> None:
+    """The pelvis is hidden long enough for its track to lapse, then comes back with one
+    outlier 0.8 m off (the measurement that restarts a track is not gated).  Until gated
+    measurements confirm it, the restarted pelvis is treated as hidden: it is bounded from
+    its neighbours, and Skeleton Bones does not move the whole upper body to it."""
+    rng = np.random.default_rng(11)
+    p0 = pose([2.0, 0.0, 0.9])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (J, 1))
+    pelvis = IDX["pelvis"]
+    frames = []
+    for k in range(int(1.2 * 30)):
+        t = k / 30
+        p = p0 + rng.normal(0.0, 0.001, p0.shape)
+        valid = np.ones(J, bool)
+        if 0.5 <= t < 0.9:
+            valid[pelvis] = False  # hidden for 0.4 s: more than reinit_after_s and timeout_s
+            p[pelvis] = np.nan
+        elif 0.9 <= t < 0.95:
+            p[pelvis] += [0.0, 0.8, 0.0]  # the frame that restarts the track: an outlier
+        frames.append(SkeletonFrame("cam", t, p, q, valid, t + 0.03))
+    est = _estimator(ur5, None)
+    seen = []
+    for f in frames:
+        est.process([f], now=f.arrival)
+        if f.stamp >= 0.9:
+            seen.append(est.estimate(f.stamp, Q0))
+    first = seen[0]
+    assert first.valid and first.inflation is not None and first.inflation[pelvis] > 0.0
+    upper = [IDX[n] for n in ("neck", "head", "l_hand", "r_hand", "l_shoulder", "r_shoulder")]
+    for s in seen:
+        # the confirmed joints stay where they are measured (Bones moved them 0.8 m before)
+        np.testing.assert_allclose(s.positions[upper], p0[upper], atol=0.02)
+        # and the pelvis is never placed at the outlier without an inflation that covers it
+        infl = 0.0 if s.inflation is None else float(s.inflation[pelvis])
+        assert np.linalg.norm(s.positions[pelvis] - p0[pelvis]) <= infl + 0.02
+    assert est.counters.tentative_joints > 0

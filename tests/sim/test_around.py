@@ -135,20 +135,22 @@ def test_the_report_breaks_runs_down_per_link_and_counts_the_people_who_left() -
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("index", [26])
+@pytest.mark.parametrize("index", [2])
 def test_the_braking_check_keeps_reaches_for_the_arm_from_being_hit(index: int) -> None:
-    """An ``around`` variant of seed 0 (a person walks up behind the robot's left and reaches
-    for the shoulder at 1.9 m/s) in which the default preset lets the shoulder move into the
-    hand: with the braking check on, no contact is robot-caused."""
+    """An ``around`` variant of seed 0 (a person reaches for the first wrist link at 1.5 m/s
+    and stays) in which the barrier QP alone lets a link move into the hand: with the braking
+    check (the default), no contact is robot-caused."""
     import copy
 
     from hrcsafe.sim.loop import simulate
     from hrcsafe.sim.scenario import parse_data
 
     sc, _ = make_variant(load_scenario("around"), 0, index)
-    assert simulate(sc, "cbf").summary["robot_caused_contact_steps"] > 0
     raw = copy.deepcopy(sc.raw)
-    raw.setdefault("controller", {})["braking_check"] = True
-    s = simulate(parse_data(raw, f"around variant {index}"), "cbf").summary
+    raw.setdefault("controller", {})["braking_check"] = False
+    unchecked = simulate(parse_data(raw, f"around variant {index}"), "cbf").summary
+    assert unchecked["robot_caused_contact_steps"] > 0
+    s = simulate(sc, "cbf").summary  # the default: with the check
     assert s["robot_caused_contact_steps"] == 0
-    assert s["safety_events"]["braking_check_stops"] > 0
+    ev = s["safety_events"]
+    assert ev["braking_check_stops"] + ev["braking_check_slowdowns"] > 0

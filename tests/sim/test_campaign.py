@@ -9,10 +9,34 @@ from hrcsafe.sim.campaign import make_variant, run_campaign
 from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.scenario import load_scenario, parse_scenario
 
+pytestmark = pytest.mark.slow  # campaigns
+
 
 @pytest.fixture(scope="module")
 def base():
     return load_scenario("demo").with_changes(duration_s=1.2)
+
+
+def test_a_scripted_person_leaves_the_robot_time_to_finish() -> None:
+    """A variant of a scripted person who withdraws lasts until the task could be done at
+    nominal speed after the withdrawal (a robot that waits for the person can complete it);
+    a recorded person's variant keeps the scenario's duration."""
+    from hrcsafe.sim.campaign import AROUND_TAIL_S, _path_configurations_cached
+
+    demo = load_scenario("demo")
+    _, path, _ = _path_configurations_cached(demo)
+    scripted = recorded = 0
+    for index in range(8):
+        sc, drawn = make_variant(demo, 0, index)
+        if "recording" in drawn:
+            recorded += 1
+            assert sc.duration_s == demo.duration_s and "person_done_s" not in drawn
+        else:
+            scripted += 1
+            assert drawn["person_left_s"] == drawn["person_done_s"]
+            expected = max(demo.duration_s, drawn["person_done_s"] + path.duration + AROUND_TAIL_S)
+            assert sc.duration_s == pytest.approx(expected, abs=2e-3)
+    assert scripted and recorded
 
 
 def _strip(result: dict) -> dict:

@@ -10,11 +10,15 @@ from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.metrics import SUMMARY_KEYS
 from hrcsafe.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # closed-loop runs
+
 
 @pytest.fixture(scope="module")
 def demo():
+    """The demo as the barrier QP alone answers it (the braking check off: these tests are
+    about the rows)."""
     sc = load_scenario("demo")
-    return sc.with_changes(duration_s=4.5)
+    return sc.with_changes(duration_s=4.5, controller={"braking_check": False})
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +67,18 @@ def test_removing_the_barrier_rows_brings_the_contact_back(demo, monkeypatch) ->
     monkeypatch.setattr(CapsuleBarrier, "rows", no_rows)
     s = simulate(demo, "cbf", "default").summary
     assert s["contact_steps"] > 0
+
+
+def test_the_default_with_its_braking_check_waits_and_finishes() -> None:
+    """With the braking check (the default) the arm keeps clear of where the hand can be
+    within its stopping time, slowing down instead of passing 0.1 m from the hand, and still
+    finishes within the demo's 6 s."""
+    s = simulate(load_scenario("demo"), "cbf", "default").summary
+    assert s["contact_steps"] == 0 and s["robot_caused_contact_steps"] == 0
+    assert s["min_separation_m"] > 0.15  # more than 2 m/s x (0.1 s + one period) clear
+    ev = s["safety_events"]
+    assert ev["braking_check_stops"] + ev["braking_check_slowdowns"] > 0
+    assert s["task_completed"] and s["task_time_s"] < 6.0
 
 
 def test_logs_are_consistent(runs) -> None:

@@ -17,6 +17,8 @@ from hrcsafe.sim.perception import CameraPerception
 from hrcsafe.sim.scenario import CrowdSpec, load_scenario, parse_data
 from hrcsafe.tracking.frames import SkeletonFrame
 
+pytestmark = pytest.mark.slow  # closed-loop runs with several people
+
 SK = default_skeleton()
 J = SK.n_joints
 FAR = {"kind": "scripted", "pelvis_xyz": [2.5, -2.0, 0.2], "target_xyz": [2.2, -2.0, 0.6]}

@@ -24,6 +24,8 @@ from hrcsafe.sim.scenario import load_scenario
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.sources import FrameReplay
 
+pytestmark = pytest.mark.slow  # closed-loop runs under faults
+
 SK = default_skeleton()
 J = SK.n_joints
 OFFSET = 0.5  # sensor time minus loop time [s]
@@ -178,7 +180,8 @@ def test_overruns_stop_the_robot_and_it_resumes_after(demo_cameras) -> None:
 def test_a_failing_solver_brakes_every_cycle_and_is_counted(demo_cameras) -> None:
     s = _run(demo_cameras, "solver_error")
     assert s["safety_events"]["filter_errors"] == 500  # 1 s at 500 Hz
-    assert s["brake_steps"] == 500
+    # every failed cycle braked; the others braked only where the braking check said so
+    assert s["brake_steps"] == 500 + s["safety_events"]["braking_check_stops"]
     assert s["fault"]["time_to_stop_s"] is not None
     assert s["robot_caused_contact_steps"] == 0
 

@@ -9,10 +9,12 @@ from hrcsafe.errors import ConfigError
 from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # closed-loop runs with the camera chain
+
 
 @pytest.fixture(scope="module")
 def demo():
-    return load_scenario("demo").with_changes(duration_s=4.5)
+    return load_scenario("demo")
 
 
 def test_demo_with_cameras_is_safe_and_reports_tracking(demo) -> None:
@@ -43,11 +45,12 @@ def test_losing_both_cameras_stops_the_robot(demo) -> None:
     # the camera clock runs warmup_s (0.5 s) ahead: the loss starts at loop time 1.0 s
     assert 0.8 <= s["tracker_invalid_s"] <= 1.2
     log = r.log
-    braking = log.ct[log.mode == "brake"]
+    # (the braking check also brakes now and then: the brakes of the loss are those after 1 s)
+    braking = log.ct[(log.mode == "brake") & (log.ct >= 1.0) & (log.ct < 2.0)]
     assert braking.min() == pytest.approx(1.0 + 0.2, abs=0.08)  # loss start + timeout (+latency)
     # the robot is at rest before the data comes back, and nothing non-finite was commanded
     k = np.searchsorted(log.t, braking.min() + 0.5)
-    k_end = np.searchsorted(log.t, braking.max())
+    k_end = np.searchsorted(log.t, 2.0)
     assert np.max(np.abs(log.qd[k:k_end])) < 1e-6
     assert np.isfinite(log.q).all()
     assert s["contact_steps"] == 0
@@ -61,7 +64,8 @@ def test_one_camera_lost_is_ridden_through(demo) -> None:
     s = simulate(
         demo.with_changes(tracking={"mode": "cameras", "cameras": cams}), "cbf", "default"
     ).summary
-    assert s["tracker_invalid_s"] == 0.0 and s["brake_steps"] == 0
+    assert s["tracker_invalid_s"] == 0.0
+    assert s["brake_steps"] == s["safety_events"]["braking_check_stops"]  # none for the loss
     assert s["hidden_part_estimates"] * 0.002 > 1.0  # the far arm bounded during the loss
     assert s["contact_steps"] == 0 and s["task_completed"]
 

@@ -9,12 +9,14 @@ the QP's rows or of the barrier kernel):
    \ddot q\Delta t`;
 2. from there, every joint braking at the deceleration :math:`a` until it stops
    (:math:`T_k = |\dot q_{1,k}|/a`, standstill at :math:`T_s = \max_k T_k`), sampled at
-   ``samples + 1`` instants; between two samples a point of the arm moves at most
-   :math:`\tfrac12\Delta\tau\, \sum_k |\dot q_{1,k}|\, R` (``R`` the arm's reach), by which every
-   robot capsule is grown;
-3. where each body part can be until the robot stands still: its tracked capsule (inflated for
-   hidden parts) grown by :math:`v_H\,(T_r + \Delta t + T_s)`, the speed bound ``human_speed``
-   times the reaction time, the period and the stopping time;
+   ``samples + 1`` instants; between two samples a point of capsule :math:`i` is at most
+   :math:`\tfrac12\Delta\tau\, \sum_{k \in c(i)} |\dot q_{1,k}|\, R` from the nearer sample
+   (:math:`c(i)` the joints that move it, ``R`` the arm's reach), by which the capsule is grown;
+3. where each body part can be at each sample's instant :math:`\tau_j`: its tracked capsule
+   (inflated for hidden parts) grown by :math:`v_H\,(T_r + \Delta t + \tau_j +
+   \Delta\tau/2)` (at most :math:`v_H\,(T_r + \Delta t + T_s)`), the speed bound
+   ``human_speed`` times the reaction time, the period and the time into the braking (half a
+   sample interval more: the arm between two samples is checked at the nearer one);
 4. the command passes when every robot capsule of the braking trajectory is clear of every
    grown body part; otherwise the filter brakes now (``SafetyFilter`` mode ``brake``).
 
@@ -26,7 +28,7 @@ does at up to ``human_speed``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -105,6 +107,7 @@ class BrakingCheck:
         self.deceleration = float(deceleration)
         self.samples = samples
         self._frac = np.linspace(0.0, 1.0, samples + 1)
+        self._last: tuple[HumanState, Any] | None = None
         # the arm's reach from its base, taken at q = 0 (the UR arms' stretched pose: their
         # farthest capsule end point); for an arm whose q = 0 is folded this underestimates the
         # reach, and a bound from the joint placements would be the general one
@@ -124,19 +127,16 @@ class BrakingCheck:
         tt = np.minimum(tau, t_k[None, :])
         return q1[None, :] + np.sign(qd1)[None, :] * (speed * tt - 0.5 * a * tt * tt), t_stop
 
-    def check(
-        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, dt: float, human: HumanState
-    ) -> BrakingCheckResult:
-        """Whether the command ``qdd`` [rad/s^2], held for ``dt`` [s] from ``(q, qd)``, leaves a
-        braking trajectory clear of where the people can be (module docstring)."""
-        q1 = q + qd * dt + 0.5 * qdd * dt * dt
-        qd1 = qd + qdd * dt
-        Q, t_stop = self.braking_trajectory(q1, qd1)
-        ra, rb = self.robot.capsules_at_many(Q)
-        step = t_stop / self.samples
-        # how far any point can move between two samples (half of it: the nearer sample)
-        between = 0.5 * step * float(np.abs(qd1).sum()) * self.reach
-        rr = self.robot.capsules.radius + between
+    def _people_of(
+        self, human: HumanState, reuse: bool
+    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]] | None:
+        """The body capsules of ``human`` as the distance function takes them at every sample
+        (axis ends ``(K, m, 3)``, inflated radii, validity ``(K, m)``), or ``None`` when no
+        capsule is valid; with ``reuse``, those of the previous call if it was for this same
+        state (the filter checks the state of one cycle again for each blend)."""
+        cached = self._last
+        if reuse and cached is not None and cached[0] is human:
+            return cached[1]
         sk = self.skeleton
         J = sk.n_joints
         P = human.positions.shape[0] // J
@@ -144,17 +144,53 @@ class BrakingCheck:
         prox = (sk.capsule_proximal[None, :] + off).ravel()
         dist = (sk.capsule_distal[None, :] + off).ravel()
         hr = inflated_radii(np.tile(sk.capsule_radius, P), prox, dist, human)
-        hr = hr + self.human_speed * (self.reaction_time + dt + t_stop)
         valid = human.joint_valid[prox] & human.joint_valid[dist]
-        if not valid.any():
+        out = None
+        if valid.any():
+            K = self._frac.shape[0]
+            pos = np.where(human.joint_valid[:, None], human.positions, 0.0)
+            out = (
+                np.broadcast_to(pos[prox], (K, prox.shape[0], 3)),
+                np.broadcast_to(pos[dist], (K, dist.shape[0], 3)),
+                hr,
+                np.broadcast_to(valid, (K, valid.shape[0])),
+            )
+        self._last = (human, out)
+        return out
+
+    def check(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        qdd: FloatArray,
+        dt: float,
+        human: HumanState,
+        reuse: bool = False,
+    ) -> BrakingCheckResult:
+        """Whether the command ``qdd`` [rad/s^2], held for ``dt`` [s] from ``(q, qd)``, leaves a
+        braking trajectory clear of where the people can be (module docstring).  ``reuse``:
+        ``human`` is the very state of the previous call, unchanged (another command of the
+        same cycle), and its capsules need not be rebuilt."""
+        q1 = q + qd * dt + 0.5 * qdd * dt * dt
+        qd1 = qd + qdd * dt
+        Q, t_stop = self.braking_trajectory(q1, qd1)
+        ra, rb = self.robot.capsules_at_many(Q)
+        step = t_stop / self.samples
+        # how far a capsule's points can move between two samples (half of it: the nearer
+        # sample), from the speeds of the joints that move it
+        between = 0.5 * step * (self.robot.chain_mask @ np.abs(qd1)) * self.reach
+        rr = self.robot.capsules.radius + between
+        people = self._people_of(human, reuse)
+        if people is None:
             return BrakingCheckResult(True, float("inf"), t_stop, -1, -1)
-        K = Q.shape[0]
-        pos = np.where(human.joint_valid[:, None], human.positions, 0.0)
-        ha = np.broadcast_to(pos[prox], (K, prox.shape[0], 3))
-        hb = np.broadcast_to(pos[dist], (K, dist.shape[0], 3))
-        d, ri, hj = min_capsule_distances(
-            ra, rb, rr, ha, hb, hr, np.broadcast_to(valid, (K, valid.shape[0]))
-        )
+        ha, hb, hr, valid = people
+        # at sample j the arm is within `between` of where it is at any instant up to half a
+        # step later, when a body part has moved at most v_H (T_r + dt + tau_j + step / 2)
+        tau = np.minimum(self._frac * t_stop + 0.5 * step, t_stop)
+        # (the growth is the same for every body part at a sample: it comes off the distance)
+        growth = self.human_speed * (self.reaction_time + dt + tau)
+        d, ri, hj = min_capsule_distances(ra, rb, rr, ha, hb, hr, valid)
+        d = d - growth
         k = int(np.argmin(d))
         clearance = float(d[k])
         return BrakingCheckResult(clearance > 0.0, clearance, t_stop, int(ri[k]), int(hj[k]))

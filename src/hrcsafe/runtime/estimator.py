@@ -13,7 +13,13 @@ acts on, at the runtime's time ``t``:
    ahead of the runtime's) is *invalid* when the bank says so: no frame for
    ``fusion.timeout_s``; the filter then brakes.
 3. **Skeleton Bones** (:func:`~hrcsafe.human.bones.correct_bones`) restores the reference bone
-   lengths of the valid joints.
+   lengths of the valid joints.  A joint whose track was just (re-)initialised is *tentative*
+   until ``gates.warmup_updates`` gated measurements have confirmed it
+   (:meth:`~hrcsafe.tracking.bank.TrackerBank.confirmed`): the initialising measurement is not
+   gated, and an outlier can start a track far from the body.  A tentative joint is treated as
+   hidden (step 4), so that Skeleton Bones never moves the confirmed joints of its subtree to
+   it (measured on an ``around`` run: a pelvis re-initialised 0.82 m off moved the whole upper
+   body 0.68 m, and the arm started moving into the hand it no longer saw).
 4. **Hidden body parts** (:mod:`hrcsafe.runtime.hidden_parts`).  A joint of the person's body
    that no camera gives (hidden from every camera, e.g. the far arm behind the torso when one
    camera is lost, or never seen at all) is placed at its nearest tracked joint and inflated
@@ -108,6 +114,9 @@ class EstimatorCounters(NamedTuple):
         People tracked (body ids seen).
     frames_dropped_body : int
         Frames dropped for a body id that is not an integer in ``[0, MAX_PEOPLE)``.
+    tentative_joints : int
+        Joint estimates treated as hidden because their track was (re-)initialised and not yet
+        confirmed (summed over estimates; :meth:`TrackerBank.confirmed`).
     """
 
     frames: int
@@ -118,6 +127,7 @@ class EstimatorCounters(NamedTuple):
     invalid_s: float
     people: int = 1
     frames_dropped_body: int = 0
+    tentative_joints: int = 0
 
 
 class _Person:
@@ -189,6 +199,7 @@ class HumanStateEstimator:
         self._frames = 0
         self._hidden_bounded = 0
         self._bones_corrected = 0
+        self._tentative = 0
         self._bad_body = 0
 
     @property
@@ -223,6 +234,7 @@ class HumanStateEstimator:
             invalid_s=self._invalid_s,
             people=len(people),
             frames_dropped_body=self._bad_body,
+            tentative_joints=self._tentative,
         )
 
     def process(self, frames: Iterable[SkeletonFrame], now: float | None = None) -> None:
@@ -277,10 +289,15 @@ class HumanStateEstimator:
         est = person.bank.estimate(tau)
         if not est.valid:
             return HumanState.invalid(t, self.skeleton.n_joints, est.reason)
-        fresh = est.joint_valid & person.bank.fresh(tau, BONE_SAMPLE_AGE_S)
+        # a tentative joint (re-initialised, not yet confirmed by the gated measurements that
+        # follow) is treated as hidden: its track may have started on an outlier, and Skeleton
+        # Bones would move the confirmed joints of its subtree to it
+        tracked = est.joint_valid & person.bank.confirmed()
+        self._tentative += int(np.count_nonzero(est.joint_valid & ~tracked))
+        fresh = tracked & person.bank.fresh(tau, BONE_SAMPLE_AGE_S)
         reference = person.bone_lengths.update(t, est.positions, fresh)
         pos, n_corr = correct_bones(
-            est.positions, est.joint_valid, reference, self.settings.bones_epsilon_m
+            est.positions, tracked, reference, self.settings.bones_epsilon_m
         )
         self._bones_corrected += n_corr
         state = HumanState(
@@ -292,7 +309,7 @@ class HumanStateEstimator:
             est.quaternions,
             est.omega,
             est.alpha,
-            est.joint_valid,
+            tracked,
         )
         bounded = person.hidden_parts.bound(state)
         if bounded is not state:

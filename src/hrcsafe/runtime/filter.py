@@ -109,6 +109,9 @@ CONTRACT_TOL = 1e-6
 #: many times its speed limit a measured speed may be, before the joint state is refused.
 JOINT_STATE_TOL_RAD = 0.1
 JOINT_SPEED_FACTOR = 2.0
+#: Shares of the way from a command that fails the braking check to braking that the filter
+#: tries, in this order, before it brakes (:meth:`SafetyFilter._second_check`).
+BRAKING_CHECK_BLENDS = (0.25, 0.5, 0.75)
 
 
 class Command(NamedTuple):
@@ -128,7 +131,8 @@ class Command(NamedTuple):
     rows : tuple of BarrierRows
         Every barrier's rows of this cycle (empty when the human state was unusable).
     problem : QPProblem or None
-        The QP that was solved (``None`` when braking).
+        The QP that was solved (``None`` when the cycle braked before solving one; a command
+        the braking check refused keeps the QP it came from).
     solution : QPSolution or None
         Its solution.
     kinematics : RobotKinematics or None
@@ -183,6 +187,9 @@ class SafetyFilter:
         Infeasible QPs answered by the graded solution (``fallback`` mode).
     braking_check_stops : int
         Commands the braking check replaced by braking (``brake`` mode).
+    braking_check_slowdowns : int
+        Commands the braking check blended toward braking (a quarter, half or three quarters
+        of the way, the first that passes; the mode stays).
     errors : int
         Cycles in which an exception was caught (the robot braked).
     contract_violations : int
@@ -216,6 +223,7 @@ class SafetyFilter:
         )
         self.braking_check = braking_check
         self.braking_check_stops = 0
+        self.braking_check_slowdowns = 0
         self.beta = np.minimum(settings.beta, robot.qd_limit)
         if (self.beta < settings.beta).any():
             log.warning(
@@ -544,9 +552,20 @@ class SafetyFilter:
         check = self.braking_check
         if check is None:
             return cmd
-        res = check.check(kin.q, kin.qd, cmd.qdd, self.settings.period, human)
+        period = self.settings.period
+        res = check.check(kin.q, kin.qd, cmd.qdd, period, human)
         if res.ok:
             return cmd
+        # the command blended toward braking, as little as passes: the robot slows to the speed
+        # the check allows instead of braking hard and speeding up again
+        brake = _never_faster(brake_acceleration(kin.qd, self.settings), kin.qd, period)
+        for share in BRAKING_CHECK_BLENDS:
+            qdd = (1.0 - share) * cmd.qdd + share * brake
+            if check.check(kin.q, kin.qd, qdd, period, human, reuse=True).ok:
+                self.braking_check_slowdowns += 1
+                return cmd._replace(
+                    qdd=qdd, reason=f"braking check: {share:.0%} of the way to braking"
+                )
         self.braking_check_stops += 1
         names = self.robot.capsules.names
         why = (
@@ -554,7 +573,8 @@ class SafetyFilter:
             f"{names[res.robot_capsule]} {res.clearance:.3f} m inside where a person can be "
             f"within {res.stop_time:.3f} s"
         )
-        return self._brake(t0, t, kin.qd, why, kin, cmd.nominal)
+        braked = self._brake(t0, t, kin.qd, why, kin, cmd.nominal)
+        return braked._replace(rows=cmd.rows, problem=cmd.problem, solution=cmd.solution)
 
     def _graded(
         self,

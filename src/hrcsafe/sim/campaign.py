@@ -492,6 +492,19 @@ def _draw_variant(
     tracking["cameras"] = cams
     raw["tracking"] = tracking
     scenario = parse_scenario(_toml(raw), f"campaign:{raw['name']}")
+    if not (around or crowd or use_vicon) and human.get("kind") == "scripted":
+        # a scripted person withdraws: the run lasts until the task could be done at nominal
+        # speed after that (a robot that waits for the person can still complete it)
+        from hrcsafe.human.skeleton import default_skeleton
+        from hrcsafe.sim.humans import build_human
+
+        motion = build_human(scenario.human, default_skeleton(), scenario.robot.base.inverse())
+        _, path, _ = _path_configurations_cached(base)
+        done = float(motion.duration)
+        drawn["person_done_s"] = round(done, 3)
+        drawn["person_left_s"] = round(done, 3)
+        raw["duration_s"] = max(base.duration_s, done + path.duration + AROUND_TAIL_S)
+        scenario = parse_scenario(_toml(raw), f"campaign:{raw['name']}")
     if around:
         # walking up and away, and long enough for the task at nominal speed after the person
         # has left (or, staying, after the person's motion)

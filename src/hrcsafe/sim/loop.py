@@ -17,7 +17,7 @@ through the perception, and only in ``ground_truth`` mode; metrics never feed ba
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +34,7 @@ from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.clock import SimulatedClock
 from hrcsafe.runtime.controllers import CONTROLLERS, build_controller
 from hrcsafe.runtime.filter import Command
-from hrcsafe.runtime.runtime import SafetyCycle, SafetyRuntime, Schedule
+from hrcsafe.runtime.runtime import CycleObserver, SafetyCycle, SafetyRuntime, Schedule
 from hrcsafe.settings import ControllerSettings, LoopSettings, controller_settings, loop_settings
 from hrcsafe.sim.faults import CAMERA_FAULTS, FaultyCycle, LateClock, fault_summary
 from hrcsafe.sim.humans import build_human, people_of
@@ -185,6 +185,7 @@ def simulate(
     *,
     perception: str | None = None,
     progress: ProgressFn | None = None,
+    observers: Sequence[CycleObserver] = (),
 ) -> RunResult:
     """Run ``scenario`` in closed loop and score it.
 
@@ -200,6 +201,9 @@ def simulate(
         ``ground_truth`` or ``cameras``; defaults to the scenario's ``tracking.mode``.
     progress : callable, optional
         Called as ``progress(t, duration)`` about every simulated 0.1 s.
+    observers : sequence of callables
+        Further ``on_cycle(t, command, human)`` observers of the runtime, called after the
+        run's own recorder every cycle (an :class:`~hrcsafe.io.mcap_log.McapLog`, say).
     """
     cset = controller_settings(preset, scenario.controller)
     lset = loop_settings(preset, cset, scenario.loop)
@@ -254,8 +258,16 @@ def simulate(
         percept.inject(fault, int(scenario.seed))
     elif fault.kind == "solver_error":
         cycle = FaultyCycle(safety_filter, fault)
+    watchers: tuple[CycleObserver, ...] = (rec, *observers)
+
+    def every_watcher(t: float, cmd: Command, human: HumanState) -> None:
+        for w in watchers:
+            w(t, cmd, human)
+
+    on_cycle: CycleObserver = every_watcher if observers else rec
+
     runtime = SafetyRuntime(
-        arm, percept, cycle, tracker, schedule, speed_scaling=scaling, on_cycle=rec
+        arm, percept, cycle, tracker, schedule, speed_scaling=scaling, on_cycle=on_cycle
     )
     wall0 = time.perf_counter()
     sim_clock = SimulatedClock(dt, advance)
@@ -301,6 +313,7 @@ def simulate(
         "contract_violations": safety_filter.contract_violations,
         "graded_fallback_cycles": safety_filter.graded_steps,
         "braking_check_stops": safety_filter.braking_check_stops,
+        "braking_check_slowdowns": safety_filter.braking_check_slowdowns,
         "stop_cycles": safety_filter.stop_steps,
         "overruns": stats.overruns,
         "overrun_stops": stats.overrun_stops,

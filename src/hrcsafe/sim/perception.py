@@ -384,6 +384,7 @@ class CameraPerception:
             "calibration_rms_residual_m": {k: v.rms_residual_m for k, v in self.secondary.items()},
             "bones_corrections": c.bones_corrections,
             "hidden_part_estimates": c.hidden_part_estimates,
+            "tentative_joints": c.tentative_joints,
             "stuck_frames_dropped": dict(c.stuck_frames_dropped),
         }
 

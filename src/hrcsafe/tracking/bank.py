@@ -355,6 +355,14 @@ class TrackerBank:
             reason="" if valid else f"tracker timeout: no valid joint for {timeout} s",
         )
 
+    def confirmed(self) -> BoolArray:
+        """The joints whose position filter has had ``warmup_updates`` accepted measurements
+        since its (re-)initialisation (``(J,)``; at least one).  A joint re-initialised from a
+        single measurement is *tentative* until then: that measurement was not gated, and an
+        outlier can start a track far from the body."""
+        need = max(1, int(self.gate_settings.warmup_updates))
+        return np.asarray(self._state.n_acc[0] >= need, dtype=bool)
+
     def fresh(self, t: float, max_age: float) -> BoolArray:
         """The joints with a position measurement accepted from a frame captured within
         ``max_age`` [s] before ``t`` [s, the sensors' clock] (``(J,)``)."""
