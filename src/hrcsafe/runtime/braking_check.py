@@ -18,7 +18,9 @@ the QP's rows or of the barrier kernel):
    ``human_speed`` times the reaction time, the period and the time into the braking (half a
    sample interval more: the arm between two samples is checked at the nearer one);
 4. the command passes when every robot capsule of the braking trajectory is clear of every
-   grown body part; otherwise the filter brakes now (``SafetyFilter`` mode ``brake``).
+   grown body part; otherwise the filter tries it blended a quarter, half and three quarters
+   of the way toward braking (the first blend that passes is sent), and brakes now if none
+   does (``SafetyFilter`` mode ``brake``; ``docs/derivations.md`` 2e).
 
 A robot at rest whose braking volume (its own capsules) is clear passes; a person already inside
 the grown volume of a robot at rest makes every motion fail, so the robot waits until the person
