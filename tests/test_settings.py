@@ -211,3 +211,46 @@ def test_a_numbers_check_takes_only_lists_of_good_numbers(values: list[Any]) -> 
         with pytest.raises(ConfigError):
             check("k", values)
     assert isinstance(Choice(("a",)).expected, str)
+
+
+# ----------------------------------------------------------------------- presets of [tracking]
+
+
+def test_paper_preset_sets_the_papers_orientation_noise_under_the_scenarios_keys() -> None:
+    from hrcsafe.runtime.settings import tracking_table
+    from hrcsafe.tracking.qekf import DEFAULT_EKF_Q, PAPER_EKF_Q, EkfSettings
+
+    assert EkfSettings().q_step == DEFAULT_EKF_Q != PAPER_EKF_Q
+    assert tracking_table("default", {"mode": "cameras"}) == {"mode": "cameras"}
+    paper = tracking_table("paper", {"mode": "cameras", "process": {"lkf": {"model": "scaled"}}})
+    assert paper == {
+        "mode": "cameras",
+        "process": {"lkf": {"model": "scaled"}, "ekf": {"q_step": list(PAPER_EKF_Q)}},
+    }
+    # the scenario's own key wins over the preset's
+    own = {"process": {"ekf": {"q_step": [1e-6, 1e-3, 0.1]}}}
+    assert tracking_table("paper", own) == own
+    with pytest.raises(ConfigError, match="preset"):
+        tracking_table("fast", {})
+
+
+def test_simulate_runs_the_presets_tracker(monkeypatch: pytest.MonkeyPatch) -> None:
+    import hrcsafe.sim.loop as loop
+    from hrcsafe.sim.scenario import load_scenario
+    from hrcsafe.tracking.qekf import DEFAULT_EKF_Q, PAPER_EKF_Q
+
+    seen: list[tuple[float, ...]] = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(mode: str, motion: Any, skeleton: Any, robot: Any, scenario: Any, ds: float):
+        seen.append(tuple(scenario.tracking.estimator.process.ekf.q_step))
+        raise Stop
+
+    monkeypatch.setattr(loop, "build_perception", capture)
+    scenario = load_scenario("demo").with_changes(duration_s=1.0)
+    for preset in ("default", "paper"):
+        with pytest.raises(Stop):
+            loop.simulate(scenario, "cbf", preset)
+    assert seen == [DEFAULT_EKF_Q, PAPER_EKF_Q]

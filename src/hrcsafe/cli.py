@@ -160,7 +160,7 @@ def _setting(text: str) -> tuple[str, Any]:
 
     key, sep, value = text.partition("=")
     parts = key.strip().split(".")
-    if not sep or not all(p.strip() for p in parts) or len(parts) > 3:
+    if not sep or not all(p.strip() for p in parts) or len(parts) > 5:
         raise argparse.ArgumentTypeError(
             f"{text!r} is invalid: expected TABLE.KEY=VALUE (for instance "
             "controller.braking_check=false or tracking.mode=cameras)"
@@ -568,7 +568,7 @@ def _validate_tracking(args: argparse.Namespace) -> int:
         _check_writable(out)
     if not args.quiet and sys.stderr.isatty():
         print("hrcsafe: running the Section 7.1 tracking experiments ...", file=sys.stderr)
-    result = tracking_experiments(out, seed=args.seed, quick=args.quick)
+    result = tracking_experiments(out, seed=args.seed, quick=args.quick, preset=args.preset)
 
     def write(out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
@@ -798,6 +798,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--seed", type=seed, default=0, help="camera seed (0 to 2**32 - 1)")
     p.add_argument("--quick", action="store_true", help="a shortened sequence (for tests)")
+    p.add_argument(
+        "--preset",
+        default="default",
+        choices=["default", "paper"],
+        help="the filters' process noise (paper: the paper's Q)",
+    )
     p.add_argument("--quiet", action="store_true")
     _add_verbose(p)
     p = sub.add_parser("bench", help="benchmark the safety cycle, the tracker and the simulator")

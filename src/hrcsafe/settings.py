@@ -6,7 +6,8 @@ Every parameter of Table 1 is a named field here.  Two presets exist:
     Table 1 exactly: optimizer, data fusion and Cartesian controller at 25 Hz, UR5 bridge at
     125 Hz, alpha = 1.4 rad/s^2, beta = 8 rad/s, gamma = 30, D_s = 0.10 m, a_E = 2, b_E = 1,
     K_P = K_D = diag(20, 20, 20, 10, 10, 10), the paper's barrier (eq. 10), link midpoints as
-    control points, the 0.8-per-0.04-s fallback.
+    control points, the 0.8-per-0.04-s fallback, the paper's Q in the orientation filters
+    (:data:`hrcsafe.runtime.settings.PRESET_TRACKING`).
 ``default``
     What our measurements show keeps people safe with a UR5 at full task speed (see
     ``docs/presets.md`` for the figures): the optimizer at 500 Hz, alpha = 10 rad/s^2, the

@@ -16,6 +16,7 @@ from hrcsafe.experiments.tracking_validation import (
     SwayingHuman,
     occlusion_experiment,
     paper_schedule,
+    preset_process,
     validate_tracking,
 )
 from hrcsafe.geometry.transforms import quat_conjugate, quat_multiply, quat_to_matrix
@@ -151,17 +152,26 @@ def test_validation_reports_every_signal(validation: tuple[dict[str, Any], Path]
 
 def test_validation_accuracy_bounds(validation: tuple[dict[str, Any], Path]) -> None:
     r, _ = validation
-    # the filter's accelerations and angular rates beat raw finite differences by far; its
-    # linear velocity (paper Q: little smoothing) stays within 15 % of the peak speed
-    for name in ("wrist_acceleration", "elbow_angular_velocity", "elbow_angular_acceleration"):
+    # the filter's accelerations and angular rates beat raw finite differences (the default
+    # EKF, measured on recorded people, smooths less than the paper's Q: see the paper-preset
+    # test); its linear velocity (paper LKF Q: little smoothing) stays within 15 % of the peak
+    # speed
+    for name in ("wrist_acceleration", "elbow_angular_acceleration"):
         assert r[name]["rmse"] < 0.5 * r[name]["finite_difference_rmse"], name
+    assert (
+        r["elbow_angular_velocity"]["rmse"]
+        < 0.8 * r["elbow_angular_velocity"]["finite_difference_rmse"]
+    )
     assert r["wrist_acceleration"]["rmse"] < 0.1 * r["wrist_acceleration"]["finite_difference_rmse"]
     assert r["wrist_velocity"]["rmse"] < 0.15 * r["wrist_velocity"]["peak_exact"]
     for name in SIGNALS:
         e = r[name]
-        # most of the error is delay: once aligned, within 30 % of the signal's peak
+        # most of the error is delay: once aligned, within 30 % of the signal's peak (the
+        # default EKF's angular acceleration on these slow moves is noise more than delay:
+        # within the peak, against 28 peaks for finite differences)
         assert e["rmse_lag_compensated"] <= e["rmse"] + 1e-12
-        assert e["rmse_lag_compensated"] < 0.3 * e["peak_exact"], name
+        bound = 1.0 if name == "elbow_angular_acceleration" else 0.3
+        assert e["rmse_lag_compensated"] < bound * e["peak_exact"], name
         # the non-causal Savitzky-Golay reference is better than the causal filter
         assert e["savgol_rmse"] < e["rmse"], name
     # limited delay: below 0.2 s for velocities; accelerations (more smoothed) below 0.6 s
@@ -175,6 +185,22 @@ def test_validation_accuracy_bounds(validation: tuple[dict[str, Any], Path]) -> 
     assert r["position_rmse_filtered_at_stamp_m"] < 1.1 * r["position_rmse_raw_m"]
     assert r["position_rmse_filtered_m"] < 0.01
     assert r["counters"]["frames_dropped_late"] == 0
+
+
+def test_paper_preset_smooths_the_orientation_rates_more(
+    validation: tuple[dict[str, Any], Path],
+) -> None:
+    # the paper's EKF Q (100 times less angular noise) halves the elbow's rate errors on the
+    # slow PUMA moves and lags more; the position filters are the same in both presets
+    paper = validate_tracking(None, seed=0, quick=True, process=preset_process("paper"))
+    default, _ = validation
+    for name in ("elbow_angular_velocity", "elbow_angular_acceleration"):
+        assert paper[name]["rmse"] < 0.5 * paper[name]["finite_difference_rmse"], name
+        assert paper[name]["rmse_lag_compensated"] < 0.3 * paper[name]["peak_exact"], name
+        assert paper[name]["rmse"] < default[name]["rmse"], name
+        assert paper[name]["lag_s"] > default[name]["lag_s"], name
+    for name in ("wrist_velocity", "wrist_acceleration"):
+        assert paper[name]["rmse"] == pytest.approx(default[name]["rmse"], rel=1e-9), name
 
 
 def test_validation_figures(validation: tuple[dict[str, Any], Path]) -> None:

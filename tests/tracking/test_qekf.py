@@ -21,7 +21,7 @@ from filter_reference import (
 
 from hrcsafe.errors import ConfigError
 from hrcsafe.geometry.transforms import quat_conjugate, quat_exp, quat_log, quat_multiply
-from hrcsafe.tracking.qekf import PAPER_EKF_R, EkfSettings, left_matrix
+from hrcsafe.tracking.qekf import DEFAULT_EKF_Q, PAPER_EKF_Q, PAPER_EKF_R, EkfSettings, left_matrix
 
 R_PAPER = np.diag(PAPER_EKF_R)
 
@@ -102,11 +102,23 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(quat_log(quat_multiply(a, quat_conjugate(b))), axis=-1)
 
 
-def test_tracks_a_constant_angular_velocity() -> None:
+@pytest.mark.parametrize(
+    ("q_step", "w_bound", "a_bound"),
+    [
+        # the paper's Q: 0.035 rad/s and 0.08 rad/s^2 here
+        (PAPER_EKF_Q, 0.08, 0.3),
+        # the default (100 times the rate noise, measured on recorded people): 0.12 and 1.9
+        (DEFAULT_EKF_Q, 0.2, 3.0),
+    ],
+    ids=["paper", "default"],
+)
+def test_tracks_a_constant_angular_velocity(
+    q_step: tuple[float, float, float], w_bound: float, a_bound: float
+) -> None:
     rng = np.random.default_rng(13)
     n, steps, dt = 17, 240, 1.0 / 30.0
     q_true, z, omega = _rotation_measurements(rng, n, steps, dt)
-    bank = QuaternionEkfBank(n)
+    bank = QuaternionEkfBank(n, EkfSettings(q_step=q_step))
     est = np.empty((steps, n, 10))
     for k in range(steps):
         if k:
@@ -116,9 +128,9 @@ def test_tracks_a_constant_angular_velocity() -> None:
         np.testing.assert_allclose(np.linalg.norm(bank.x[:, 0:4], axis=1), 1.0, atol=1e-12)
     burn = 60
     w_err = np.sqrt(np.mean((est[burn:, :, 4:7] - omega[None]) ** 2))
-    assert w_err < 0.08, w_err  # [rad/s] for rates up to 2 rad/s per axis (0.035 here)
+    assert w_err < w_bound, w_err  # [rad/s] for rates up to 2 rad/s per axis
     a_err = np.sqrt(np.mean(est[burn:, :, 7:10] ** 2))
-    assert a_err < 0.3, a_err  # [rad/s^2] (true: 0; 0.08 here)
+    assert a_err < a_bound, a_err  # [rad/s^2] (true: 0)
     ang_est = _angle(est[burn:, :, 0:4], q_true[burn:])
     ang_raw = _angle(z[burn:], q_true[burn:])
     # smoother than the raw measurements (0.60 of their angle error here)
@@ -188,8 +200,14 @@ def test_scaled_process_noise_reproduces_the_paper_at_its_period() -> None:
     x = np.zeros((1, 10))
     x[0, 0] = 1.0
     P = np.zeros((1, 10, 10))
-    ekf_predict(x, P, np.array([0.04]), EkfSettings())
+    ekf_predict(x, P, np.array([0.04]), EkfSettings(q_step=PAPER_EKF_Q))
     np.testing.assert_allclose(P[0], np.diag([1e-5] * 4 + [1e-4] * 3 + [1e-2] * 3), rtol=1e-12)
+    # and the default's per-step values over one step of 0.02 s: half of them
+    P[:] = 0.0
+    ekf_predict(x, P, np.array([0.02]), EkfSettings())
+    np.testing.assert_allclose(
+        P[0], 0.5 * np.diag([1e-5] * 4 + [1e-2] * 3 + [1.0] * 3), rtol=1e-12, atol=1e-15
+    )
 
 
 @pytest.mark.parametrize(

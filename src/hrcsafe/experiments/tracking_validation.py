@@ -107,6 +107,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import savgol_filter
 
+from hrcsafe.config import from_table
 from hrcsafe.errors import ConfigError
 from hrcsafe.experiments.puma260 import (
     PUMA260_DH,
@@ -125,6 +126,7 @@ from hrcsafe.human.bone_frames import bone_frames, bone_orientations
 from hrcsafe.human.scripted import BodyDimensions, StandingHuman, min_jerk
 from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState
+from hrcsafe.runtime.settings import tracking_table
 from hrcsafe.sim.cameras import CameraConfig, SimulatedCamera, default_camera_pair, look_at
 from hrcsafe.sim.perception import TrackingSetup, simulate_setup
 from hrcsafe.sim.scenario import TrackingSpec
@@ -132,7 +134,7 @@ from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.lkf import PAPER_LKF_R
 from hrcsafe.tracking.qekf import PAPER_EKF_R
-from hrcsafe.tracking.settings import FusionCamera, FusionSettings, GateSettings
+from hrcsafe.tracking.settings import FusionCamera, FusionSettings, GateSettings, ProcessSettings
 from hrcsafe.tracking.stuck import FrozenFrameFilter
 
 FloatArray = NDArray[np.float64]
@@ -579,11 +581,13 @@ def _track(
     ticks: FloatArray,
     skeleton: Skeleton,
     drop_frozen: bool,
+    process: ProcessSettings | None = None,
 ) -> _Track:
     """Feed the frames to a bank as they arrive and read it at every tick."""
     bank = TrackerBank(
         skeleton,
         fusion,
+        process=process,
         gates=GateSettings(reinit_after_s=0.1),
         fusion=FusionSettings(timeout_s=0.2),
     )
@@ -858,6 +862,7 @@ def validate_tracking(
     savgol_window: int = 15,
     savgol_polyorder: int = 3,
     move_s: float = 3.0,
+    process: ProcessSettings | None = None,
 ) -> dict[str, Any]:
     """Section 7.1.1: the filter bank's velocities and accelerations against a PUMA 260.
 
@@ -896,7 +901,7 @@ def validate_tracking(
     t_end = emu.duration
     frames = _record(emu, configs, t_end, sk)
     ticks = np.arange(0.0, t_end + 1e-9, tick_s)
-    track = _track(frames, fusion, ticks, sk, drop_frozen=True)
+    track = _track(frames, fusion, ticks, sk, drop_frozen=True, process=process)
     jw = sk.joint_index("r_wrist")
     main = configs[0]
     raw = _raw(frames, main.camera_id, fusion[main.camera_id].transform)
@@ -985,6 +990,7 @@ def occlusion_experiment(
     seed: int = 0,
     quick: bool = False,
     tick_s: float = TICK_S,
+    process: ProcessSettings | None = None,
 ) -> dict[str, Any]:
     """Section 7.1.2 / Fig. 15: a stuck secondary camera, then a lost main camera.
 
@@ -1029,8 +1035,8 @@ def occlusion_experiment(
     fusion = _fusion_cameras(configs, (1.0, SECONDARY_NOISE_FACTOR))
     frames = _record(person, configs, t_end, sk)
     ticks = np.arange(0.0, t_end + 1e-9, tick_s)
-    track = _track(frames, fusion, ticks, sk, drop_frozen=True)
-    naive = _track(frames, fusion, ticks, sk, drop_frozen=False)
+    track = _track(frames, fusion, ticks, sk, drop_frozen=True, process=process)
+    naive = _track(frames, fusion, ticks, sk, drop_frozen=False, process=process)
     j = sk.joint_index("pelvis")
     raws = {c.camera_id: _raw(frames, c.camera_id, fusion[c.camera_id].transform) for c in configs}
     truth_ticks = person.positions(ticks)[:, j]
@@ -1129,11 +1135,21 @@ def occlusion_experiment(
     return result
 
 
+def preset_process(preset: str = "default") -> ProcessSettings:
+    """The filters' process models of a settings preset (``default``: the measured Q;
+    ``paper``: the paper's, :data:`hrcsafe.runtime.settings.PRESET_TRACKING`)."""
+    table = tracking_table(preset, {}).get("process", {})
+    return from_table(ProcessSettings, table, "tracking.process")
+
+
 def tracking_experiments(
-    out_dir: Path | None = None, seed: int = 0, quick: bool = False
+    out_dir: Path | None = None, seed: int = 0, quick: bool = False, preset: str = "default"
 ) -> dict[str, Any]:
-    """Both experiments: ``{"validation": validate_tracking(...), "occlusion": ...}``."""
+    """Both experiments with the filters of ``preset``: ``{"validation":
+    validate_tracking(...), "occlusion": ..., "preset": preset}``."""
+    process = preset_process(preset)
     return {
-        "validation": validate_tracking(out_dir, seed=seed, quick=quick),
-        "occlusion": occlusion_experiment(out_dir, seed=seed, quick=quick),
+        "validation": validate_tracking(out_dir, seed=seed, quick=quick, process=process),
+        "occlusion": occlusion_experiment(out_dir, seed=seed, quick=quick, process=process),
+        "preset": preset,
     }

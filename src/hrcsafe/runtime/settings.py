@@ -4,9 +4,12 @@ scenario, less what only the simulated cameras use)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from hrcsafe.config import Settings, instance, number
 from hrcsafe.errors import ConfigError
+from hrcsafe.settings import preset
+from hrcsafe.tracking.qekf import PAPER_EKF_Q
 from hrcsafe.tracking.settings import FusionSettings, GateSettings, ProcessSettings
 
 
@@ -47,3 +50,29 @@ class EstimatorSettings(Settings):
                 self.gates.reinit_after_s,
                 f"a time < tracking.fusion.timeout_s = {self.fusion.timeout_s} s",
             )
+
+
+#: The ``[tracking]`` keys of each preset that differ from the settings' defaults: the
+#: ``paper`` preset's orientation filters run with the paper's Q (Section 7.1.1); the
+#: ``default`` preset's with the measured :data:`~hrcsafe.tracking.qekf.DEFAULT_EKF_Q`.
+PRESET_TRACKING: dict[str, dict[str, Any]] = {
+    "default": {},
+    "paper": {"process": {"ekf": {"q_step": list(PAPER_EKF_Q)}}},
+}
+
+
+def _merged(base: dict[str, Any], over: Any) -> Any:
+    """``over`` laid over ``base``, tables merged key by key (``over`` wins)."""
+    if not isinstance(over, dict):
+        return over
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(base[k], v) if isinstance(base.get(k), dict) else v
+    return out
+
+
+def tracking_table(preset_name: str, table: Any) -> Any:
+    """A scenario's ``[tracking]`` table over the keys preset ``preset_name`` sets
+    (:data:`PRESET_TRACKING`; the scenario's own keys win)."""
+    preset(preset_name)  # an unknown name is an error
+    return _merged(PRESET_TRACKING[preset_name], table)

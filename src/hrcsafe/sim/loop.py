@@ -35,6 +35,7 @@ from hrcsafe.runtime.clock import SimulatedClock
 from hrcsafe.runtime.controllers import CONTROLLERS, build_controller
 from hrcsafe.runtime.filter import Command
 from hrcsafe.runtime.runtime import CycleObserver, SafetyCycle, SafetyRuntime, Schedule
+from hrcsafe.runtime.settings import PRESET_TRACKING, tracking_table
 from hrcsafe.settings import ControllerSettings, LoopSettings, controller_settings, loop_settings
 from hrcsafe.sim.faults import CAMERA_FAULTS, FaultyCycle, LateClock, fault_summary
 from hrcsafe.sim.humans import build_human, people_of
@@ -207,6 +208,10 @@ def simulate(
     """
     cset = controller_settings(preset, scenario.controller)
     lset = loop_settings(preset, cset, scenario.loop)
+    if PRESET_TRACKING[preset]:
+        scenario = scenario.with_changes(
+            tracking=tracking_table(preset, scenario.raw.get("tracking", {}))
+        )
     schedule = Schedule.of(lset, cset)
     robot = RobotModel.load(scenario.robot.name, scenario.robot.capsule_file or None)
     skeleton = default_skeleton()

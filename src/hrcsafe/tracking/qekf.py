@@ -114,6 +114,12 @@ PAPER_EKF_R: tuple[float, float, float, float] = (1.238e-5, 4.756e-5, 2.957e-5, 
 #: The paper's per-step EKF process noise variances of the quaternion components [1],
 #: angular velocity [rad^2/s^2] and angular acceleration [rad^2/s^4], at 0.04 s.
 PAPER_EKF_Q: tuple[float, float, float] = (1e-5, 1e-4, 1e-2)
+#: The default per-step EKF process noise at 0.04 s, chosen from measurements (``docs/tracking.md``,
+#: "Choosing Q"): the paper's quaternion noise, 100 times its angular-velocity and angular-
+#: acceleration noise.  On the eight recorded people (Vicon, simulated cameras) it rejects 61 %
+#: fewer orientation measurements and re-initialises 47 % fewer bone filters than the paper's Q,
+#: and on the Section 7.1.1 PUMA 260 its elbow rates still beat finite differences.
+DEFAULT_EKF_Q: tuple[float, float, float] = (1e-5, 1e-2, 1.0)
 
 # L(p) = p @ _LEFT, reshaped to (4, 4):  p ⊗ q = L(p) q
 _LEFT = np.zeros((4, 4, 4))
@@ -143,8 +149,8 @@ class EkfSettings(Settings):
     ----------
     q_step : tuple of 3 float
         Per-component process noise variances of the quaternion [1], angular velocity
-        [rad^2/s^2] and angular acceleration [rad^2/s^4] over one step ``dt_ref``; default the
-        paper's :data:`PAPER_EKF_Q`.
+        [rad^2/s^2] and angular acceleration [rad^2/s^4] over one step ``dt_ref``; default
+        :data:`DEFAULT_EKF_Q` (the ``paper`` preset: the paper's :data:`PAPER_EKF_Q`).
     dt_ref : float
         Step [s] that ``q_step`` refers to (paper: 0.04 s).
     init_omega_std, init_alpha_std : float
@@ -155,7 +161,7 @@ class EkfSettings(Settings):
     section = "tracking.process.ekf"
 
     q_step: tuple[float, float, float] = numbers(
-        PAPER_EKF_Q, n=3, lo=0.0, hi=1e3, lo_open=True, unit="1, rad^2/s^2, rad^2/s^4"
+        DEFAULT_EKF_Q, n=3, lo=0.0, hi=1e3, lo_open=True, unit="1, rad^2/s^2, rad^2/s^4"
     )
     dt_ref: float = number(PAPER_DT, lo=0.0, hi=1.0, lo_open=True, unit="s")
     init_omega_std: float = number(3.0, lo=0.0, hi=1e3, lo_open=True, unit="rad/s")
