@@ -57,6 +57,9 @@ REQUIRED: dict[str, dict[str, Any]] = {
     "ScriptedHumanSpec": {"pelvis_xyz": (1.0, 0.0, 0.2), "target_xyz": (0.6, 0.0, 0.4)},
     "ViconHumanSpec": {"recording": "HumanRobotHandover-0"},
     "WalkPointSpec": {"xy": (1.0, 0.5)},
+    "LiveCamera": {"id": "main"},
+    "LivePublisher": {"cameras": ["main"]},
+    "LiveConfig": {"scenario": "handover", "cameras": [{"id": "main"}]},
     "Scenario": {
         "name": "t",
         "duration_s": 1.0,

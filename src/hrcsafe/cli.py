@@ -29,6 +29,7 @@ import argparse
 import copy
 import json
 import logging
+import math
 import os
 import sys
 import tempfile
@@ -147,6 +148,22 @@ def _int_in(lo: int, hi: int) -> Callable[[str], int]:
         except ValueError:
             value = None
         if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: expected {expected}")
+        return value
+
+    return parse
+
+
+def _float_in(lo: float, hi: float) -> Callable[[str], float]:
+    """An argparse ``type``: a finite number in ``[lo, hi]``."""
+    expected = f"a number from {lo:g} to {hi:g}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not lo <= value <= hi:  # NaN refused too
             raise argparse.ArgumentTypeError(f"{text!r} is invalid: expected {expected}")
         return value
 
@@ -285,22 +302,13 @@ def _mcap_log(path: str | None, scenario: Any, args: argparse.Namespace) -> Any:
         return None
     from hrcsafe.human.skeleton import default_skeleton
     from hrcsafe.io.mcap_log import McapLog
-    from hrcsafe.io.mcap_replay import settings_record
+    from hrcsafe.io.mcap_replay import run_metadata
     from hrcsafe.robot.model import RobotModel
     from hrcsafe.settings import controller_settings
 
     robot = RobotModel.load(scenario.robot.name, scenario.robot.capsule_file or None)
-    meta = {
-        "scenario": scenario.name,
-        "controller": args.controller,
-        "preset": args.preset,
-        "robot": scenario.robot.name,
-        "capsule_file": scenario.robot.capsule_file or "",
-        "path_speed": repr(float(scenario.path.speed)),
-        "controller_settings": settings_record(
-            controller_settings(args.preset, scenario.controller)
-        ),
-    }
+    cset = controller_settings(args.preset, scenario.controller)
+    meta = run_metadata(scenario, args.controller, args.preset, cset)
     return McapLog(path, robot, default_skeleton(), metadata=meta)
 
 
@@ -323,6 +331,62 @@ def _replay(args: argparse.Namespace) -> int:
             f"({res.skipped} without a joint state skipped): largest difference "
             f"{res.max_abs_diff:.3g} rad/s^2, {res.mode_mismatches} cycles in another mode"
         )
+    return EXIT_OK
+
+
+def _live(args: argparse.Namespace) -> int:
+    from hrcsafe.cell.config import load_live_config
+    from hrcsafe.cell.live import run_live
+
+    config = load_live_config(args.config)
+    status = None if args.quiet else sys.stderr
+    summary = run_live(
+        config, duration_s=args.duration, shadow=args.shadow, log_path=args.log, status=status
+    )
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_summary(summary)
+    return EXIT_OK
+
+
+def _publish_skeleton(args: argparse.Namespace) -> int:
+    from hrcsafe.cell.publisher import run_publisher
+
+    def ready() -> None:
+        if args.wait_epoch:
+            print("ready", flush=True)
+        elif not args.quiet:
+            _say(f"hrcsafe publish-skeleton: publishing {args.source}")
+
+    def read_epoch() -> float:
+        line = sys.stdin.readline().split()
+        try:
+            if len(line) != 2 or line[0] != "epoch":
+                raise ValueError(line)
+            epoch = float(line[1])
+            if not math.isfinite(epoch):
+                raise ValueError(line)
+        except ValueError:
+            raise ConfigError(
+                "publish-skeleton.stdin", " ".join(line), "a line 'epoch <system time in s>'"
+            ) from None
+        return epoch
+
+    stats = run_publisher(
+        args.source,
+        args.camera or (),
+        connect=args.connect or (),
+        listen=args.listen or (),
+        topic_prefix=args.topic_prefix,
+        epoch=args.epoch,
+        read_epoch=read_epoch if args.wait_epoch else None,
+        ready=ready,
+    )
+    if args.json:
+        print(json.dumps(stats.as_dict()))
+    elif not args.quiet:
+        _say(f"hrcsafe publish-skeleton: {stats.as_dict()}")
     return EXIT_OK
 
 
@@ -830,6 +894,46 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     _add_verbose(p)
+    p = sub.add_parser("live", help="the safety runtime of a cell on the wall clock (docs/live.md)")
+    p.add_argument("config", help="a live configuration (TOML; examples/live-loopback.toml)")
+    p.add_argument(
+        "--duration",
+        type=_float_in(0.0, 86400.0),
+        default=None,
+        help="run this long [s] (default: the configuration's duration_s; 0: until Ctrl-C)",
+    )
+    p.add_argument(
+        "--shadow", action="store_true", help="read the arm and run the chain, never command it"
+    )
+    p.add_argument("--log", default=None, metavar="FILE.mcap", help="MCAP log (overrides [log])")
+    p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    _add_verbose(p)
+    p = sub.add_parser(
+        "publish-skeleton",
+        help="play a recorded person as skeleton cameras over Zenoh (a loop-back test)",
+    )
+    p.add_argument("source", help="a scenario (name or .toml) or a Vicon recording (name or .csv)")
+    p.add_argument(
+        "--camera", action="append", help="a camera of the scenario to play (default: all)"
+    )
+    p.add_argument("--connect", action="append", help="a Zenoh endpoint to connect to")
+    p.add_argument("--listen", action="append", help="a Zenoh endpoint to listen on")
+    p.add_argument("--topic-prefix", default="hrcsafe/skeleton", help="topics <prefix>/<camera>")
+    p.add_argument(
+        "--epoch",
+        type=_float_in(0.0, 1e11),
+        default=None,
+        help="the cameras' time 0 (system time [s])",
+    )
+    p.add_argument(
+        "--wait-epoch",
+        action="store_true",
+        help="print 'ready', then read 'epoch <t>' from stdin (the live runtime does this)",
+    )
+    p.add_argument("--json", action="store_true", help="print the counts as JSON at the end")
+    p.add_argument("--quiet", action="store_true")
+    _add_verbose(p)
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
     _add_verbose(p)
@@ -839,6 +943,8 @@ def build_parser() -> argparse.ArgumentParser:
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "demo": lambda args: _run(args, "demo"),
     "replay": _replay,
+    "live": _live,
+    "publish-skeleton": _publish_skeleton,
     "run": lambda args: _run(args, args.scenario),
     "compare": _compare,
     "campaign": _campaign,

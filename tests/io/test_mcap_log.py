@@ -193,3 +193,28 @@ def test_the_command_line_logs_and_replays(tmp_path: Path, capsys) -> None:
     assert out["cycles"] == 200 and out["max_abs_diff"] == 0.0 and out["controller"] == "cbf"
     assert main(["replay", str(log), "--set", "tracking.mode=cameras"]) == 2
     assert "controller.KEY=VALUE" in capsys.readouterr().err
+
+
+def test_a_log_written_by_its_own_process_is_the_same_log(logged, tmp_path: Path) -> None:
+    from hrcsafe.io.mcap_process import McapLogProcess
+
+    path, result = logged
+    sc = load_scenario("demo").with_changes(duration_s=1.2)
+    meta = {
+        "scenario": sc.name,
+        "controller": "cbf",
+        "robot": "ur5",
+        "path_speed": repr(sc.path.speed),
+        "controller_settings": settings_record(controller_settings("default", sc.controller)),
+    }
+    other = tmp_path / "process.mcap"
+    with McapLogProcess(other, "ur5", metadata=meta) as log:
+        simulate(sc, "cbf", perception="cameras", observers=(log,))
+    assert log.dropped == 0 and log.records == len(result.log.ct)
+    _, a = _read(path)
+    _, b = _read(other)
+    assert a.keys() == b.keys()
+    for topic in a:
+        for msg in a[topic] + b[topic]:
+            msg[1].pop("cycle_us", None)  # the compute time of each run's own cycles
+        assert a[topic] == b[topic], topic

@@ -366,19 +366,27 @@ def test_an_interrupt_stops_the_arm_and_goes_through(fake: FakeRTDE) -> None:
     assert fake.names()[-1] == "speedStop"
 
 
-def test_stop_raises_when_ur_rtde_fails(fake: FakeRTDE) -> None:
-    robot = _robot()
+def test_stop_brakes_with_a_real_time_speedj_and_raises_when_ur_rtde_fails(
+    fake: FakeRTDE,
+) -> None:
+    robot = _robot(stop_deceleration=12.0, period=0.004)
     robot.stop()
-    assert fake.calls[-1] == ("speedStop", 10.0)
-    fake.returns["speedStop"] = False
+    # not speedStop, which blocks for the whole stop while nothing kicks the watchdog
+    assert fake.calls[-1] == ("speedJ", [0.0] * 6, 12.0, 0.004)
+    robot.state()  # the loop goes on
+    fake.returns["speedJ"] = False
     with pytest.raises(RobotConnectionError, match="refused"):
         robot.stop()
-    fake.returns.clear()
+    assert fake.names()[-1] == "speedStop"  # the failure's own stop
+    robot2 = _robot()
     boom = RuntimeError("x")
-    fake.raises["speedStop"] = boom
+    fake.returns.clear()
+    fake.raises["speedJ"] = boom
     with pytest.raises(RobotConnectionError) as info:
-        robot.stop()
+        robot2.stop()
     assert info.value.__cause__ is boom
+    with pytest.raises(RobotConnectionError, match="earlier failure"):
+        robot2.stop()  # latched
 
 
 def test_close_stops_the_arm_then_the_script(fake: FakeRTDE) -> None:

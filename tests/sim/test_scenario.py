@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from hrcsafe.errors import ConfigError, RobotModelError, ScenarioError, UnreachableTargetError
@@ -155,3 +157,13 @@ def test_round_trip_and_with_changes() -> None:
     assert longer.duration_s == 2.5 and sc.duration_s == 1.0
     with pytest.raises(ScenarioError, match="duration_s"):
         sc.with_changes(duration_s=-1.0)
+
+
+def test_a_folder_named_like_a_builtin_does_not_hide_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "demo").mkdir()  # a campaign's output folder, say
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("demo").source == "builtin:demo"
+    with pytest.raises(ScenarioError):
+        load_scenario("./demo")  # a path: a folder is not a scenario file

@@ -16,6 +16,9 @@ topic                     schema                       content
                                                        positions [m], valid joints, inflations
 ``/hrcsafe/barriers``     ``hrcsafe.BarrierRows``      per row: link, body capsule, distance
                                                        to its margin h [m], its rate [m/s]
+``/hrcsafe/camera/<id>``  ``hrcsafe.SkeletonFrame``    each frame of camera ``<id>`` as it
+                                                       reached the estimator (:meth:`McapLog.
+                                                       frame`; live runs)
 ``/hrcsafe/scene``        ``foxglove.SceneUpdate``     robot and human capsules (cylinders and
                                                        end spheres) and the closest pair (a
                                                        line), in frame ``base``, every
@@ -33,18 +36,19 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
 from numpy.typing import NDArray
 
+from hrcsafe._closing import Closing
 from hrcsafe.errors import OutputError
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState, inflated_radii
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.filter import Command
+from hrcsafe.tracking.frames import SkeletonFrame
 
 FloatArray = NDArray[np.float64]
 
@@ -131,6 +135,18 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "alpha": {"type": "array", "items": _NUMBERS},
             "joint_valid": {"type": "array", "items": {"type": "boolean"}},
             "inflation": _NUMBERS,
+        },
+    },
+    "hrcsafe.SkeletonFrame": {
+        "type": "object",
+        "properties": {
+            "camera_id": {"type": "string"},
+            "stamp": {"type": "number"},
+            "arrival": {"type": "number"},
+            "body": {"type": "integer"},
+            "positions": {"type": "array", "items": _NUMBERS},
+            "quaternions": {"type": "array", "items": _NUMBERS},
+            "valid": {"type": "array", "items": {"type": "boolean"}},
         },
     },
     "hrcsafe.BarrierRows": {
@@ -287,7 +303,7 @@ def capsule_primitives(
     return cylinders, spheres
 
 
-class McapLog:
+class McapLog(Closing):
     """An ``on_cycle`` observer writing the runtime's cycles to an MCAP file (module
     docstring).
 
@@ -343,6 +359,7 @@ class McapLog:
             self._writer.add_metadata("hrcsafe", {str(k): str(v) for k, v in metadata.items()})
         self._joint_names = [str(n) for n in robot.model.names[1:]]
         self._next_scene = -math.inf
+        self._frame_schema = -1
         self._seq = 0
         self.messages = 0
         self._closed = False
@@ -359,6 +376,47 @@ class McapLog:
         )
         self._seq += 1
         self.messages += 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Add a metadata record ``name`` (string keys and values) to the file."""
+        if self._closed:
+            raise OutputError(str(self.path), "the MCAP log is closed")
+        self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
+    def frame(self, t: float, frame: SkeletonFrame) -> None:
+        """Log one camera frame as it reached the estimator at runtime time ``t`` [s], on
+        ``/hrcsafe/camera/<camera id>`` (schema ``hrcsafe.SkeletonFrame``: its capture
+        ``stamp`` and ``arrival`` on the sensors' clock [s], camera-frame positions [m],
+        quaternions, valid joints; invalid joints' values as 0)."""
+        if self._closed:
+            raise OutputError(str(self.path), "the MCAP log is closed")
+        topic = f"/hrcsafe/camera/{frame.camera_id}"
+        if topic not in self._channels:
+            if self._frame_schema < 0:
+                self._frame_schema = self._writer.register_schema(
+                    name="hrcsafe.SkeletonFrame",
+                    encoding="jsonschema",
+                    data=json.dumps(SCHEMAS["hrcsafe.SkeletonFrame"]).encode(),
+                )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=self._frame_schema
+            )
+        v = np.asarray(frame.valid, dtype=bool)
+        p = np.where(v[:, None], np.asarray(frame.positions, dtype=float), 0.0)
+        q = np.where(v[:, None], np.asarray(frame.quaternions, dtype=float), 0.0)
+        self._write(
+            topic,
+            max(0, round(float(t) * 1e9)),
+            {
+                "camera_id": str(frame.camera_id),
+                "stamp": _num(float(frame.stamp)),
+                "arrival": _num(float(frame.arrival)),
+                "body": int(frame.body),
+                "positions": [_nums(r) for r in p],
+                "quaternions": [_nums(r) for r in q],
+                "valid": [bool(x) for x in v],
+            },
+        )
 
     def __call__(self, t: float, cmd: Command, human: HumanState) -> None:
         """Log one cycle: the command ``cmd`` computed at runtime time ``t`` [s] from the
@@ -515,14 +573,3 @@ class McapLog:
             self._writer.finish()
         finally:
             self._file.close()
-
-    def __enter__(self) -> McapLog:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

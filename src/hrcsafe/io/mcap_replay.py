@@ -199,6 +199,22 @@ def settings_record(settings: ControllerSettings) -> str:
     return json.dumps(dataclasses.asdict(settings))
 
 
+def run_metadata(
+    scenario: Any, controller: str, preset: str, settings: ControllerSettings
+) -> dict[str, str]:
+    """The ``hrcsafe`` metadata record :func:`replay` reads: the scenario's name, robot and
+    capsule file, the path speed [m/s], the controller, the preset and its settings."""
+    return {
+        "scenario": str(scenario.name),
+        "controller": controller,
+        "preset": preset,
+        "robot": str(scenario.robot.name),
+        "capsule_file": str(scenario.robot.capsule_file or ""),
+        "path_speed": repr(float(scenario.path.speed)),
+        "controller_settings": settings_record(settings),
+    }
+
+
 def replay(
     path: str | Path,
     controller: str | None = None,

@@ -68,13 +68,17 @@ here.  ``None`` (a binding without a return value) does not.
 Watchdog time: the controller stops the program when no RTDE input update arrived for
 ``watchdog_time`` s; then the arm decelerates with the controller's own program-stop braking
 and the script must be restarted (a new adapter).  Build the adapter right before the loop
-starts: an idle adapter trips its watchdog too.  A ``stop()`` that takes longer than the
-watchdog time (``speedStop`` waits for the stop to finish) may also end the program; either way
-the arm is at rest.
+starts: an idle adapter trips its watchdog too.  :meth:`URRTDERobot.stop` therefore brakes
+with a real-time ``speedJ`` to zero speed (the loop goes on polling and kicking while the arm
+brakes); only :meth:`~URRTDERobot.close` and the stop after a failure use ``speedStop``, which
+waits for the stop to finish (longer than the watchdog time from a high speed, so the program
+may end during it; either way the arm is at rest).
 
 ``ur_rtde`` is not a dependency of hrcsafe: install it next to hrcsafe on the robot's computer
-(``pip install ur_rtde``).  Nothing here runs without a robot; the adapter is tested against a
-stand-in of the two RTDE interfaces (``tests/io/test_ur_rtde.py``).
+(``pip install ur_rtde``).  The adapter is tested against a stand-in of the two RTDE interfaces
+that records every call (``tests/io/test_ur_rtde.py``) and against the simulated UR controller
+of :mod:`hrcsafe.io.ursim`, a process with the semantics above that the live runtime's ``sim``
+backend drives (``tests/io/test_ursim.py``).
 """
 
 from __future__ import annotations
@@ -151,7 +155,8 @@ class URSettings(Settings):
         joint acceleration limits).  Keep the controller's ``max_deceleration`` at or below it,
         or its braking is capped here.
     stop_deceleration : float
-        Braking deceleration [rad/s^2] of :meth:`URRTDERobot.stop` (``speedStop``) and the
+        Braking deceleration [rad/s^2] of :meth:`URRTDERobot.stop` (``speedJ`` to zero; of
+        ``speedStop`` in :meth:`URRTDERobot.close` and after a failure) and the
         least acceleration of every command that does not speed the arm up, in [2, 40] and at
         most ``acceleration_cap``: a joint at speed ``v`` stands still after ``v / a`` s and
         ``v^2 / (2 a)`` rad (the UR5 at 3.15 rad/s: 0.32 s and 0.50 rad at the default 10, at
@@ -274,6 +279,12 @@ class URRTDERobot:
             self._fail(f"setWatchdog({settings.watchdog_frequency:g}) was refused by ur_rtde")
         self._kick()
 
+    @property
+    def fault(self) -> str | None:
+        """The latched failure (``None``: none): once set, the arm is stopped for good and
+        every call raises; build a new adapter after fixing the cause."""
+        return self._fault
+
     # ------------------------------------------------------------------ the Robot protocol
 
     def state(self) -> JointState:
@@ -329,11 +340,32 @@ class URRTDERobot:
             self._fail("speedJ was refused by ur_rtde (control script not running or arm stopped)")
 
     def stop(self) -> None:
-        """Brake to rest at ``stop_deceleration`` (``speedStop``) and hold.
+        """Brake to rest at ``stop_deceleration`` and hold: ``speedJ`` to zero speed at that
+        deceleration.
 
-        Raises :class:`RobotConnectionError` when ``ur_rtde`` raises or refuses (the watchdog
-        then stops the program, since nothing kicks it any more).
+        A real-time command (sent, not waited for), so that the loop goes on polling the
+        state, and kicking the watchdog, while the arm brakes; ``speedStop`` would block for
+        the whole stop, longer than the watchdog time from any speed above
+        ``watchdog_time * stop_deceleration``, and the controller would end the program.  The
+        arm then holds zero speed until the next command.  After a failure (latched) it falls
+        back to ``speedStop`` and raises.
+
+        Raises
+        ------
+        RobotConnectionError
+            ``ur_rtde`` raises or refuses (the adapter then latches the failure and tries
+            ``speedStop``; the watchdog stops the program when nothing kicks it any more), or
+            an earlier failure is latched.
         """
+        self._check_fault()
+        a = self.settings.stop_deceleration
+        with self._guard(f"speedJ to rest at {a:g} rad/s^2"):
+            ok = self._ctrl.speedJ([0.0] * N_JOINTS, a, self.settings.period)
+        if ok is False:
+            self._fail(f"speedJ to rest at {a:g} rad/s^2 was refused by ur_rtde")
+
+    def _speed_stop(self) -> None:
+        """``speedStop`` at ``stop_deceleration`` (blocking until the arm is at rest)."""
         a = self.settings.stop_deceleration
         try:
             ok = self._ctrl.speedStop(a)
@@ -345,10 +377,11 @@ class URRTDERobot:
             raise RobotConnectionError(f"speedStop({a:g}) was refused by ur_rtde")
 
     def close(self) -> None:
-        """Stop the arm, then the control script (``stopScript``), even when the stop fails."""
+        """Stop the arm (``speedStop``, waiting until it is at rest), then the control script
+        (``stopScript``), even when the stop fails."""
         errors: list[tuple[str, BaseException]] = []
         try:
-            self.stop()
+            self._speed_stop()
         except Exception as exc:
             errors.append(("stop", exc))
         try:

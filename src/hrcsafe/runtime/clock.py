@@ -49,9 +49,10 @@ class WallClock:
     def __init__(self) -> None:
         self._t0 = time.perf_counter()
 
-    def restart(self) -> None:
-        """Make now time 0."""
-        self._t0 = time.perf_counter()
+    def restart(self, at: float = 0.0) -> None:
+        """Make now time ``at`` [s] (a run whose time 0 has just passed starts late and
+        catches up)."""
+        self._t0 = time.perf_counter() - float(at)
 
     def now(self) -> float:
         return time.perf_counter() - self._t0

@@ -50,6 +50,9 @@ FloatArray = NDArray[np.float64]
 
 log = logging.getLogger("hrcsafe.runtime")
 
+#: An exception that repeats is logged with its traceback once, then every this many times.
+ERROR_LOG_EVERY = 1000
+
 #: ``on_cycle(t, command, human)``: called after every safety-filter cycle.
 CycleObserver = Callable[[float, Command, HumanState], None]
 
@@ -214,6 +217,7 @@ class SafetyRuntime:
         self._overrun_stops = 0
         self._robot_stops = 0
         self._stopped = False
+        self._logged: dict[str, int] = {}
 
     def set_nominal(self, nominal: NominalPolicy | NominalCommand) -> None:
         """Follow ``nominal`` from the next filter cycle on."""
@@ -252,7 +256,7 @@ class SafetyRuntime:
             return self.perception.update(t, q)
         except Exception as exc:
             self._errors["perception"] += 1
-            log.error("t=%.3f s: exception in the perception", t, exc_info=True)
+            self._log_error("perception", "t=%.3f s: exception in the perception", t)
             return HumanState.invalid(t, 1, f"perception failed: {type(exc).__name__}: {exc}")
 
     def _filter(self, t: float, js: JointState) -> None:
@@ -265,7 +269,9 @@ class SafetyRuntime:
                 scale = float(self.speed_scaling.scale(t, js.q, human))
             except Exception:
                 self._errors["speed_scaling"] += 1
-                log.error("t=%.3f s: exception in the speed scaling: scale 0", t, exc_info=True)
+                self._log_error(
+                    "speed_scaling", "t=%.3f s: exception in the speed scaling: scale 0", t
+                )
                 scale = 0.0
         cmd = self.safety_filter.step(t, js.q, js.qd, human, self.nominal, speed_scale=scale)
         self.command = cmd
@@ -309,23 +315,44 @@ class SafetyRuntime:
             self.robot.stop()
         except Exception:  # nothing more the runtime can do: the robot's watchdog stops it
             self._errors["robot"] += 1
-            log.critical("t=%.3f s: the robot's stop() failed", t, exc_info=True)
+            self._log_error("stop", "t=%.3f s: the robot's stop() failed", t, logging.CRITICAL)
 
     def _robot_failed(self, t: float, call: str) -> None:
         self._errors["robot"] += 1
-        log.error("t=%.3f s: exception in the robot's %s()", t, call, exc_info=True)
+        self._log_error(call, f"t=%.3f s: exception in the robot's {call}()", t)
         self._pending = None
         self._stopped = False  # stop again: the robot may have resumed
         self._stop(t, f"the robot's {call}() failed")
 
-    def run(self, clock: Clock, duration_s: float) -> RuntimeStats:
-        """Run the schedule from step 0 for ``duration_s`` [s] on ``clock``."""
+    def _log_error(self, kind: str, message: str, t: float, level: int = logging.ERROR) -> None:
+        """Log an exception of task ``kind``: the first with its traceback, then one line per
+        :data:`ERROR_LOG_EVERY` occurrences (a failing robot fails at every tick; the counts
+        are in :class:`RuntimeStats`)."""
+        n = self._logged.get(kind, 0) + 1
+        self._logged[kind] = n
+        if n == 1:
+            log.log(level, message, t, exc_info=True)
+        elif n % ERROR_LOG_EVERY == 0:
+            log.log(level, message + " (%d times so far)", t, n)
+
+    def run(
+        self,
+        clock: Clock,
+        duration_s: float,
+        *,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> RuntimeStats:
+        """Run the schedule from step 0 for ``duration_s`` [s] on ``clock``, or until
+        ``should_stop()`` (checked before every tick) is true; the stats count the steps run."""
         sch = self.schedule
         n = round(duration_s / sch.step_s)
         late = skipped = 0
         self._real_time = bool(clock.real_time)
         k = 0
         while k < n:
+            if should_stop is not None and should_stop():
+                n = k
+                break
             self._late_s = clock.now() - k * sch.step_s
             if self._late_s > sch.step_s:
                 late += 1

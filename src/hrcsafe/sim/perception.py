@@ -180,7 +180,7 @@ def tracking_setup(spec: TrackingSpec, seed: int) -> TrackingSetup:
     return TrackingSetup(spec, tuple(cams), tuple(factors))
 
 
-class _Delayed:
+class DelayedMotion:
     """A motion seen ``warmup`` seconds late: at camera time τ the person is at ``motion(τ - W)``
     (held at its first pose before that)."""
 
@@ -294,7 +294,7 @@ class CameraPerception:
         self.cameras = [
             SimulatedCamera(
                 cfg if k == 0 else cfg.replace(seed=cfg.seed + PERSON_SEED_STRIDE * k),
-                _Delayed(person, warmup),
+                DelayedMotion(person, warmup),
                 self._robot_capsules,
                 skeleton,
                 body=k,

@@ -571,7 +571,11 @@ def builtin_scenarios() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name, or a scenario file by path."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    name = str(name_or_path)
+    # a bare built-in name is the built-in scenario, whatever the working directory holds (a
+    # run's output folder called "demo", say); anything else is a path
+    builtin = name in builtin_scenarios() and len(p.parts) == 1 and not p.suffix
+    if not builtin and (p.suffix == ".toml" or p.exists()):
         if not p.is_file():
             raise ScenarioError(
                 "scenario",
@@ -583,7 +587,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError("scenario", str(p), f"a readable UTF-8 TOML file ({exc})") from None
         return parse_scenario(text_, str(p))
-    name = str(name_or_path)
     if name not in builtin_scenarios():
         raise ScenarioError(
             "scenario",

@@ -250,6 +250,12 @@ class TrackerBank:
             initialisations=c["init"],
         )
 
+    @property
+    def camera_counts(self) -> dict[str, dict[str, int]]:
+        """Per camera: frames ``applied`` (in order or re-ordered) and ``dropped`` (late,
+        malformed, out of order) since the last :meth:`reset`."""
+        return {cid: dict(v) for cid, v in self._by_camera.items()}
+
     def reset(self) -> None:
         """Forget every joint, the history, the per-camera stamps and the counters."""
         self._state.reset()
@@ -309,6 +315,9 @@ class TrackerBank:
         else:
             return self._ingest(frame, cam)
         self._drops[reason] += 1
+        tally = self._by_camera.get(frame.camera_id) if isinstance(frame.camera_id, str) else None
+        if tally is not None:
+            tally["dropped"] += 1
         try:
             stamp = float(frame.stamp)
         except (TypeError, ValueError, OverflowError):
@@ -378,6 +387,7 @@ class TrackerBank:
         )  # fmt: skip
         self._drops = dict.fromkeys(DROP_REASONS, 0)
         self._gate_tot = [0] * 6
+        self._by_camera = {cid: {"applied": 0, "dropped": 0} for cid in self._camera_ids}
 
     def _check(self, frame: SkeletonFrame, now: float | None) -> int:
         cid = frame.camera_id
@@ -479,6 +489,7 @@ class TrackerBank:
         newest = self.time
         if t < newest and (newest - t > self.fusion_settings.max_delay_s or t < self._base_stamp):
             self._c["dropped_late"] += 1
+            self._by_camera[cid]["dropped"] += 1
             return FrameResult(FrameStatus.DROPPED_LATE, cid, t, drop_reason="late")
         c = self._cams[cam]
         vis = frame.valid.copy()
@@ -490,6 +501,7 @@ class TrackerBank:
         )
         meas = _Measurement(cam, p, q, vis)
         self._c["applied"] += 1
+        self._by_camera[cid]["applied"] += 1
         if t >= newest:
             counts = self._apply(t, meas)
             self._push(t, meas)
