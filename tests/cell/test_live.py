@@ -216,3 +216,30 @@ def test_the_command_line_runs_the_loopback_example(tmp_path: Path) -> None:
     assert s["truth"]["robot_caused_contact_steps"] == 0
     assert (tmp_path / "live-loopback.mcap").is_file()  # the example's [log]
     assert "Hz" in run.stderr  # the status line
+
+
+@pytest.mark.parametrize("line", ["epoch nan\n", "epoch\n", "start 12\n", "epoch 1e999\n", ""])
+def test_a_publisher_refuses_a_bad_epoch_line(line: str) -> None:
+    import subprocess
+
+    run = subprocess.run(
+        [sys.executable, "-m", "hrcsafe", "publish-skeleton", "handover", "--camera", "main",
+         "--connect", f"tcp/127.0.0.1:{_free_port()}", "--wait-epoch"],
+        input=line, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert run.returncode != 0
+    assert run.stdout.startswith("ready")
+    assert "publish-skeleton.stdin" in run.stderr, run.stderr[-2000:]
+
+
+def test_a_bad_live_configuration_is_a_one_line_error(tmp_path: Path) -> None:
+    import subprocess
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('scenario = "handover"\n[[cameras]]\nid = "main"\n[robot]\nbackend = "kuka"\n')
+    run = subprocess.run(
+        [sys.executable, "-m", "hrcsafe", "live", str(cfg)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert run.returncode != 0 and run.stdout == ""
+    assert "robot.backend" in run.stderr and "Traceback" not in run.stderr
