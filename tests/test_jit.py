@@ -44,7 +44,7 @@ def _kernel_modules() -> list[Path]:
     return sorted(
         f
         for f in PACKAGE.rglob("*.py")
-        if "from hrcsafe._jit import" in f.read_text() and f.name != "_jit.py"
+        if "\n@kernel(" in f.read_text() and f.name != "_jit.py"  # modules that define kernels
     )
 
 
@@ -152,3 +152,40 @@ def test_an_edited_helper_in_another_module_is_recompiled(tmp_path: Path) -> Non
     assert d2 != d0
     d3, hits3 = run()
     assert (d3, hits3) == (d2, 1)
+
+
+def test_the_kernel_groups_are_every_kernel_module() -> None:
+    found = {
+        "hrcsafe." + ".".join(p.relative_to(Path(hrcsafe.__file__).parent).with_suffix("").parts)
+        for p in Path(hrcsafe.__file__).parent.rglob("_kernels.py")
+    }
+    grouped = set(_jit.KERNEL_GROUPS[0]) | set(_jit.KERNEL_GROUPS[1]) | {_jit.PROBE_MODULE}
+    assert grouped == found
+    assert not set(_jit.KERNEL_GROUPS[0]) & set(_jit.KERNEL_GROUPS[1])
+
+
+@pytest.mark.slow
+def test_a_cold_cache_is_compiled_in_two_processes_then_loaded(tmp_path: Path) -> None:
+    # an empty kernel cache: load_kernels compiles (half in a second process) and says so;
+    # the next process finds every kernel in the cache
+    code = (
+        "import sys; from hrcsafe import _jit; cold = _jit.load_kernels(); "
+        "print(cold, _jit._PROGRESS.compiled, sum(m in sys.modules for m in "
+        "_jit.KERNEL_GROUPS[0] + _jit.KERNEL_GROUPS[1]))"
+    )
+    env = {**__import__("os").environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    first = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
+    )
+    assert first.returncode == 0, first.stderr[-2000:]
+    cold, compiled, loaded = first.stdout.split()
+    n_modules = len(_jit.KERNEL_GROUPS[0] + _jit.KERNEL_GROUPS[1])
+    assert cold == "True" and int(loaded) == n_modules
+    # this process compiled only its own group (and the probe): the other came from the cache
+    assert 0 < int(compiled) < _jit._PROGRESS.count_kernels()
+    assert "two processes" in first.stderr
+    second = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
+    )
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert second.stdout.split() == ["False", "0", str(n_modules)]

@@ -151,6 +151,7 @@ class _Progress:
 
     def __init__(self) -> None:
         self.done = 0
+        self.compiled = 0  # kernels not found in the cache (compiled in this process)
         self.total = 0
         self.told = False
 
@@ -208,6 +209,7 @@ def kernel(signature: Any) -> Callable[[F], F]:
         finally:
             timer.cancel()
             _PROGRESS.done += 1
+        _PROGRESS.compiled += sum(disp.stats.cache_misses.values())
         disp.disable_compile()
         return disp
 
@@ -223,3 +225,59 @@ def helper(func: F | None = None, *, inline: bool = True) -> Any:
         return numba.njit(inline="always" if inline else "never")(f)  # type: ignore[return-value]
 
     return wrap(func) if func is not None else wrap
+
+
+#: The kernel modules, in two groups of about the same compile time (about 20 s each on the
+#: 2-core machine from an empty cache): with a cold cache :func:`load_kernels` compiles the
+#: first group in a second process while this one compiles the second.
+KERNEL_GROUPS: tuple[tuple[str, ...], tuple[str, ...]] = (
+    ("hrcsafe.tracking._kernels", "hrcsafe.human._kernels"),
+    ("hrcsafe.geometry._kernels", "hrcsafe.control._kernels", "hrcsafe.robot._kernels"),
+)
+#: The smallest kernel module: whether its kernel was in the cache tells a cold cache from a
+#: warm one.
+PROBE_MODULE = "hrcsafe.sim._kernels"
+
+
+def load_kernels() -> bool:
+    """Load every compiled kernel of the package now; ``True`` when the cache was cold.
+
+    With a warm cache this only loads them (well under a second).  With a cold one (the first
+    run after an install or an upgrade) the kernels of :data:`KERNEL_GROUPS` ``[0]`` are
+    compiled by a second Python process while this one compiles the others, then loaded from
+    the cache it wrote: on two cores the compilation takes about half as long.  If the second
+    process fails, this one compiles its kernels itself (nothing is lost but time).
+    """
+    import importlib
+    import subprocess
+
+    if PROBE_MODULE in sys.modules:
+        return False
+    before = _PROGRESS.compiled
+    importlib.import_module(PROBE_MODULE)
+    cold = _PROGRESS.compiled > before  # the probe's kernel was not in the cache
+    child = None
+    if cold and (os.cpu_count() or 1) > 1 and not all(m in sys.modules for m in KERNEL_GROUPS[0]):
+        if not os.environ.get("HRCSAFE_QUIET_COMPILE"):
+            print(
+                "hrcsafe: compiling its kernels in two processes (the tracker's and the human "
+                "model's in the second; once after an install or an upgrade)",
+                file=sys.stderr,
+                flush=True,
+            )
+        child = subprocess.Popen(
+            [sys.executable, "-c", "import " + ", ".join(KERNEL_GROUPS[0])],
+            env={**os.environ, "HRCSAFE_QUIET_COMPILE": "1"},
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    try:
+        for name in KERNEL_GROUPS[1]:
+            importlib.import_module(name)
+    finally:
+        if child is not None:
+            child.wait()
+    for name in KERNEL_GROUPS[0]:
+        importlib.import_module(name)
+    return cold

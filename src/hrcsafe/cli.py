@@ -993,6 +993,10 @@ def main(argv: list[str] | None = None) -> int:
     if command is None:
         parser.error(f"unknown command {args.command!r}")
     try:
+        if args.command not in ("scenarios",):
+            from hrcsafe._jit import load_kernels
+
+            load_kernels()  # from a cold cache: compiled in two processes at once
         return command(args)
     except KeyboardInterrupt:
         _say("hrcsafe: interrupted")
