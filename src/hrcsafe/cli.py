@@ -138,36 +138,30 @@ def _finish(out: str | None, write: Callable[[Path], None], show: Callable[[], N
     return EXIT_OK
 
 
-def _int_in(lo: int, hi: int) -> Callable[[str], int]:
-    """An argparse ``type``: an integer in ``[lo, hi]``."""
-    expected = f"an integer from {lo} to {hi}"
+def _in_range(convert: Callable[[str], Any], lo: Any, hi: Any, what: str) -> Callable[[str], Any]:
+    """An argparse ``type``: ``convert(text)`` within ``[lo, hi]`` (NaN and junk refused)."""
+    expected = f"{what} from {lo:g} to {hi:g}"
 
-    def parse(text: str) -> int:
+    def parse(text: str) -> Any:
         try:
-            value = int(text)
+            value = convert(text)
         except ValueError:
             value = None
-        if value is None or not lo <= value <= hi:
+        if value is None or not lo <= value <= hi:  # NaN fails the comparison
             raise argparse.ArgumentTypeError(f"{text!r} is invalid: expected {expected}")
         return value
 
     return parse
+
+
+def _int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer in ``[lo, hi]``."""
+    return _in_range(int, lo, hi, "an integer")
 
 
 def _float_in(lo: float, hi: float) -> Callable[[str], float]:
     """An argparse ``type``: a finite number in ``[lo, hi]``."""
-    expected = f"a number from {lo:g} to {hi:g}"
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not lo <= value <= hi:  # NaN refused too
-            raise argparse.ArgumentTypeError(f"{text!r} is invalid: expected {expected}")
-        return value
-
-    return parse
+    return _in_range(float, lo, hi, "a number")
 
 
 def _setting(text: str) -> tuple[str, Any]:

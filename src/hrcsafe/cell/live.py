@@ -161,6 +161,16 @@ class _Monitor:
         }
 
 
+class _SensorClock:
+    """The cameras' clock: system time [s] since their ``epoch`` (``-inf`` before it is set)."""
+
+    def __init__(self) -> None:
+        self.epoch = math.inf
+
+    def now(self) -> float:
+        return time.time() - self.epoch
+
+
 class _LoggedSource:
     """A skeleton source whose frames are also written to the MCAP log (at the runtime's
     time: the sensors' time less ``offset`` [s])."""
@@ -211,9 +221,7 @@ def _scenario(config: LiveConfig) -> Scenario:
     return scenario
 
 
-def _publisher_command(
-    config: LiveConfig, source: str, cameras: Sequence[str], endpoint: str
-) -> list[str]:
+def _publisher_command(source: str, cameras: Sequence[str], endpoint: str) -> list[str]:
     cmd = [sys.executable, "-m", "hrcsafe", "publish-skeleton", source, "--connect", endpoint]
     for cid in cameras:
         cmd += ["--camera", cid]
@@ -230,7 +238,7 @@ def _publishers(config: LiveConfig, scenario_source: str) -> Iterator[list[subpr
         for pub in config.publishers:
             if not endpoint:
                 raise ConfigError("transport.listen", [], "an endpoint the publishers connect to")
-            cmd = _publisher_command(config, pub.source or scenario_source, pub.cameras, endpoint)
+            cmd = _publisher_command(pub.source or scenario_source, pub.cameras, endpoint)
             procs.append(
                 subprocess.Popen(
                     cmd,
@@ -356,15 +364,14 @@ def run_live(
     cams = {c.id: calibration.cameras[c.id] for c in config.cameras}
     calibration = calibration._replace(cameras=cams)
     warmup = float(setup.spec.warmup_s)
-    safety_filter, scaling = build_controller(
-        config.controller,
-        model,
-        skeleton,
-        cset,
-        path_speed=path.speed,
-        ssm=scenario.ssm,
-        zones=scenario.zones,
-    )
+
+    def controller() -> tuple[Any, Any]:
+        return build_controller(
+            config.controller, model, skeleton, cset, path_speed=path.speed,
+            ssm=scenario.ssm, zones=scenario.zones,
+        )  # fmt: skip
+
+    safety_filter, scaling = controller()
     tracker = PathTracker(path, cset)
     clock = WallClock()
     stop_event = threading.Event()
@@ -380,21 +387,12 @@ def run_live(
     }
     with ExitStack() as stack:
         zcfg = zenoh_config(listen=config.transport.listen, connect=config.transport.connect)
-        epoch_box: list[float] = []
-
-        def sensor_now() -> float:  # the cameras' clock: system time since the epoch
-            return time.time() - epoch_box[0] if epoch_box else -math.inf
-
-        class _SensorClock:
-            @staticmethod
-            def now() -> float:
-                return sensor_now()
-
+        sensor_clock = _SensorClock()
         source = ZenohSkeletonSource(
             [config.topic(c) for c in config.cameras],
             skeleton.joint_names,
             zcfg,
-            _SensorClock(),
+            sensor_clock,
             clock_offset_s=0.0,
         )
         stack.callback(source.close)
@@ -435,7 +433,7 @@ def run_live(
             )
         epoch = time.time() + EPOCH_LEAD_S
         source.clock_offset_s = epoch  # stamps (system time) -> the cameras' clock
-        epoch_box.append(epoch)
+        sensor_clock.epoch = epoch
         _start_epoch(procs, epoch)
         estimator = HumanStateEstimator(
             skeleton,
@@ -448,10 +446,7 @@ def run_live(
         )
         # the first calls of the solver and the kernels, on a throwaway filter, before the
         # arm's watchdog runs (the runtime's first cycle must be as quick as the others)
-        warm, _ = build_controller(
-            config.controller, model, skeleton, cset, path_speed=path.speed,
-            ssm=scenario.ssm, zones=scenario.zones,
-        )  # fmt: skip
+        warm, _ = controller()
         warm.step(0.0, q0, np.zeros_like(q0), motion.state(0.0), PathTracker(path, cset))
         # the runtime's time 0: the end of the warm-up
         while time.time() < epoch + warmup:
