@@ -315,13 +315,20 @@ def _replay(args: argparse.Namespace) -> int:
         if table != "controller" or not name or "." in name:
             raise ConfigError(key, value, "a controller setting (controller.KEY=VALUE)")
         overrides[name] = value
-    res = replay(args.log, args.controller, overrides or None)
+    res = replay(args.log, args.controller, overrides or None, args.perception)
     out = res._asdict()
     if args.json:
         print(json.dumps(out))
     else:
+        how = (
+            f"the estimator on the logged frames ({res.estimator_updates} updates; human "
+            f"state: largest difference {res.human_max_abs_diff:.3g} m, "
+            f"{res.human_mismatches} cycles differ)"
+            if res.perception == "estimator"
+            else "the logged human state"
+        )
         print(
-            f"replayed {res.cycles} cycles of {args.log} through {res.controller} "
+            f"replayed {res.cycles} cycles of {args.log} through {how} and {res.controller} "
             f"({res.skipped} without a joint state skipped): largest difference "
             f"{res.max_abs_diff:.3g} rad/s^2, {res.mode_mismatches} cycles in another mode"
         )
@@ -342,6 +349,59 @@ def _live(args: argparse.Namespace) -> int:
     else:
         _print_summary(summary)
     return EXIT_OK
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from hrcsafe.cell.calibrate import calibration_summary, output_path, run_calibrate
+    from hrcsafe.cell.config import load_live_config
+    from hrcsafe.human.skeleton import default_skeleton
+    from hrcsafe.io.calibration_file import write_calibration
+
+    config = load_live_config(args.config)
+    path = output_path(config, args.out)
+    _check_writable(Path(path).parent)  # before the person stands still for nothing
+    status = None if args.quiet else sys.stderr
+    result = run_calibrate(config, standing_s=args.standing_s, status=status)
+    skeleton = default_skeleton()
+    summary = calibration_summary(result, path, skeleton)
+
+    def write(out: Path) -> None:
+        write_calibration(out, result.calibration, skeleton)
+
+    def show() -> None:
+        if args.json:
+            print(json.dumps(summary))
+        else:
+            _print_calibration(summary)
+
+    return _finish(path, write, show)
+
+
+def _print_calibration(summary: dict[str, Any]) -> None:
+    """The text form of ``hrcsafe calibrate``: each camera's pose, the secondary cameras'
+    eq. 18 residuals, the bone lengths."""
+    print(
+        f"calibration of {', '.join(summary['cameras'])} from {summary['standing_s']:g} s of "
+        f"the person standing still (marker: {summary['marker']}, main camera "
+        f"{summary['main']}) -> {summary['file']}"
+    )
+    for cid, cam in summary["cameras"].items():
+        xyz = ", ".join(f"{x:.3f}" for x in cam["translation_m"])
+        rpy = ", ".join(f"{a:.1f}" for a in cam["rpy_deg"])
+        print(
+            f"  camera {cid}: {summary['frames'][cid]} frames, at [{xyz}] m, "
+            f"rpy [{rpy}] deg in the robot base frame"
+        )
+    for cid, r in summary["secondary"].items():
+        print(
+            f"  eq. 18 {cid} -> {summary['main']}: rms residual {r['rms_residual_m'] * 1e3:.1f} "
+            f"mm, max {r['max_residual_m'] * 1e3:.1f} mm over {r['n_points']} joint pairs"
+        )
+    bones = ", ".join(
+        f"{name} {'-' if v is None else f'{v:.3f}'}"
+        for name, v in summary["bone_lengths_m"].items()
+    )
+    print(f"  bone lengths [m] (the bone ending at each joint): {bones}")
 
 
 def _publish_skeleton(args: argparse.Namespace) -> int:
@@ -870,9 +930,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _add_verbose(p)
     p = sub.add_parser(
-        "replay", help="re-run the safety filter on an MCAP log's inputs, compare the commands"
+        "replay",
+        help="re-run the estimator and the safety filter on an MCAP log's inputs, compare",
     )
     p.add_argument("log", help="an MCAP file written with --log")
+    p.add_argument(
+        "--perception",
+        default="auto",
+        choices=["auto", "estimator", "logged"],
+        help="the filter's human state: the estimator re-run on the logged camera frames, the "
+        "logged state, or (auto, default) the first when the log has the frames",
+    )
     p.add_argument(
         "--controller",
         default=None,
@@ -902,6 +970,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", default=None, metavar="FILE.mcap", help="MCAP log (overrides [log])")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    _add_verbose(p)
+    p = sub.add_parser(
+        "calibrate",
+        help="a live cell's calibration from the person standing still (docs/live.md)",
+    )
+    p.add_argument("config", help="a live configuration (TOML; examples/live-loopback.toml)")
+    p.add_argument(
+        "--out",
+        default=None,
+        type=_out_dir,
+        metavar="FILE",
+        help="the calibration file to write (default: the configuration's [calibration] file)",
+    )
+    p.add_argument(
+        "--standing-s",
+        type=_float_in(0.5, 60.0),
+        default=None,
+        metavar="S",
+        help="record the person standing still this long [s] (above 0.5; default: the "
+        "configuration's calibration.standing_s, 3)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_verbose(p)
     p = sub.add_parser(
         "publish-skeleton",
@@ -938,6 +1029,7 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "demo": lambda args: _run(args, "demo"),
     "replay": _replay,
     "live": _live,
+    "calibrate": _calibrate,
     "publish-skeleton": _publish_skeleton,
     "run": lambda args: _run(args, args.scenario),
     "compare": _compare,

@@ -265,7 +265,8 @@ def test_camera_frames_go_to_their_own_channel(tmp_path: Path) -> None:
     ]
     d = msgs[0][3]
     assert d["stamp"] == 1.25 and d["arrival"] == 1.3 and d["valid"][3] is False
-    assert d["positions"][3] == [0.0, 0.0, 0.0]
+    assert d["positions"][3] == [None, None, None]  # a non-finite value is null
+    assert d["positions"][2] == [float(x) for x in f.positions[2]]  # the others exactly
 
 
 def test_the_runtime_stops_when_asked() -> None:

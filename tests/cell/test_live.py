@@ -59,7 +59,7 @@ id = "secondary"
 @pytest.fixture(scope="module")
 def loopback(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
     log = tmp_path_factory.mktemp("live") / "live.mcap"
-    return run_live(_config(), log_path=str(log)), log
+    return run_live(_config("[realtime]\npriority = 80"), log_path=str(log)), log
 
 
 def test_the_loopback_runs_on_time_with_both_cameras(loopback) -> None:
@@ -77,6 +77,11 @@ def test_the_loopback_runs_on_time_with_both_cameras(loopback) -> None:
     assert s["period_s"]["median"] >= s["optimizer_period_s"] * 0.9
     assert s["truth"]["robot_caused_contact_steps"] == 0
     assert s["filter_errors"] == 0 and s["task_errors"]["perception"] == 0
+    # SCHED_FIFO for the loop, or (an unprivileged machine) normal scheduling and why
+    rt = s["realtime"]
+    assert (rt["policy"], rt["priority"], rt["problems"]) == ("fifo", 80, []) or (
+        rt["policy"] == "other" and "SCHED_FIFO priority 80 refused" in rt["problems"][0]
+    )
 
 
 def test_the_loopback_sees_what_the_simulator_sees(loopback) -> None:
@@ -101,6 +106,7 @@ def test_the_log_has_every_channel_with_its_schema(loopback) -> None:
         assert topic in topics
     assert topics["/hrcsafe/camera/main"] == "hrcsafe.SkeletonFrame"
     assert topics["/hrcsafe/camera/secondary"] == "hrcsafe.SkeletonFrame"
+    assert topics["/hrcsafe/perception"] == "hrcsafe.PerceptionTick"
     for name in topics.values():
         assert name in SCHEMAS
     by_topic = {c.topic: c.id for c in summary.channels.values()}
@@ -117,6 +123,9 @@ def test_the_replay_reproduces_the_live_commands_exactly(loopback) -> None:
     assert res.cycles == s_cycles(loopback) > 200
     assert res.max_abs_diff == 0.0
     assert res.mode_mismatches == 0
+    # the estimator itself ran again, on the frames as they arrived from the stream
+    assert res.perception == "estimator" and res.estimator_updates >= res.cycles
+    assert res.human_max_abs_diff == 0.0 and res.human_mismatches == 0
 
 
 def test_a_killed_publisher_stops_the_arm_within_the_timeout_and_its_stopping_time() -> None:

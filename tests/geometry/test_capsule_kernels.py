@@ -108,6 +108,23 @@ def test_min_capsule_distances_match_the_reference() -> None:
     assert got[0][3] == np.inf and got[1][3] == got[2][3] == -1
 
 
+def test_the_one_instant_distance_is_the_reference_and_never_looks_safe_on_nan() -> None:
+    """``min_capsule_distance`` (the braking check's, without checks) is the reference's
+    minimum at each instant; a non-finite robot capsule gives nan, not a number."""
+    rng = np.random.default_rng(16)
+    n, m = 6, 12
+    for _ in range(40):
+        ra, rb, rr, ha, hb, hr = _degenerate_capsules(rng, n, m)
+        valid = rng.uniform(size=m) > 0.3
+        got = C.min_capsule_distance(ra, rb, rr, ha, hb, hr, valid)
+        want = R.min_capsule_distances(ra[None], rb[None], rr, ha[None], hb[None], hr, valid[None])
+        assert_close(np.array([got[0]]), want[0])
+        assert (got[1], got[2]) == (int(want[1][0]), int(want[2][0]))
+    assert C.min_capsule_distance(ra, rb, rr, ha, hb, hr, np.zeros(m, bool)) == (np.inf, -1, -1)
+    ra[2, 1] = np.nan
+    assert np.isnan(C.min_capsule_distance(ra, rb, rr, ha, hb, hr, np.ones(m, bool))[0])
+
+
 # --------------------------------------------------------------------------------------------
 # occlusion (segments_hit_kernel)
 # --------------------------------------------------------------------------------------------

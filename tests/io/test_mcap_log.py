@@ -59,12 +59,21 @@ def _read(path: Path) -> tuple[dict[str, tuple[str, str, bytes]], dict[str, list
     return channels, messages
 
 
+#: The topics a run with cameras adds: the estimator's inputs.
+PERCEPTION_TOPICS = {
+    "/hrcsafe/perception": "hrcsafe.PerceptionTick",
+    "/hrcsafe/camera/main": "hrcsafe.SkeletonFrame",
+    "/hrcsafe/camera/secondary": "hrcsafe.SkeletonFrame",
+}
+
+
 def test_every_channel_has_its_schema(logged) -> None:
     path, _ = logged
     channels, messages = _read(path)
-    assert set(channels) == set(TOPICS)
+    expected = {**TOPICS, **PERCEPTION_TOPICS}
+    assert set(channels) == set(expected)
     for topic, (name, encoding, data) in channels.items():
-        assert name == TOPICS[topic] and encoding == "jsonschema"
+        assert name == expected[topic] and encoding == "jsonschema"
         assert json.loads(data) == SCHEMAS[name]
         assert messages[topic], topic
 
@@ -164,6 +173,12 @@ def test_the_replay_reproduces_every_logged_command_exactly(logged) -> None:
     assert same.cycles == len(result.log.ct) and same.skipped == 0
     assert same.max_abs_diff == 0.0 and same.mode_mismatches == 0
     assert same.first_mismatch_t is None
+    # the estimator ran again on the logged frames and gave the logged human state exactly
+    assert same.perception == "estimator" and same.estimator_updates == len(result.log.ct)
+    assert same.human_max_abs_diff == 0.0 and same.human_mismatches == 0
+    logged_human = replay(path, perception="logged")
+    assert logged_human.perception == "logged" and logged_human.human_max_abs_diff is None
+    assert logged_human.max_abs_diff == 0.0
     other = replay(path, overrides={"braking_check": False})
     assert other.max_abs_diff > 0.0 and other.first_mismatch_t is not None
     none = replay(path, controller="none")
@@ -210,7 +225,10 @@ def test_a_log_written_by_its_own_process_is_the_same_log(logged, tmp_path: Path
     other = tmp_path / "process.mcap"
     with McapLogProcess(other, "ur5", metadata=meta) as log:
         simulate(sc, "cbf", perception="cameras", observers=(log,))
-    assert log.dropped == 0 and log.records == len(result.log.ct)
+    assert log.dropped == 0
+    # per cycle the cycle and the estimator's update (with its frames), and the perception
+    # metadata record
+    assert log.records == 2 * len(result.log.ct) + 1
     _, a = _read(path)
     _, b = _read(other)
     assert a.keys() == b.keys()
@@ -218,3 +236,44 @@ def test_a_log_written_by_its_own_process_is_the_same_log(logged, tmp_path: Path
         for msg in a[topic] + b[topic]:
             msg[1].pop("cycle_us", None)  # the compute time of each run's own cycles
         assert a[topic] == b[topic], topic
+
+
+def test_the_replayed_estimator_sees_a_changed_frame(logged, tmp_path: Path) -> None:
+    """The estimator really runs on the logged frames: a log whose frames were moved 5 cm
+    gives another human state, which the replay reports (and a log without frames cannot be
+    replayed through the estimator)."""
+    from mcap.writer import Writer
+
+    path, _ = logged
+    moved = tmp_path / "moved.mcap"
+    with open(path, "rb") as f, open(moved, "wb") as out:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        w = Writer(out)
+        w.start()
+        ids = {}
+        for sid, sch in summary.schemas.items():
+            ids[sid] = w.register_schema(sch.name, sch.encoding, sch.data)
+        chans = {}
+        for cid, ch in summary.channels.items():
+            chans[cid] = w.register_channel(ch.topic, ch.message_encoding, ids[ch.schema_id])
+        for rec in reader.iter_metadata():
+            w.add_metadata(rec.name, dict(rec.metadata))
+        for _, ch, msg in reader.iter_messages(log_time_order=False):
+            data = msg.data
+            if ch.topic == "/hrcsafe/camera/main":
+                frame = json.loads(data)
+                frame["positions"] = [
+                    [None if x is None else x + 0.05 for x in row] for row in frame["positions"]
+                ]
+                data = json.dumps(frame).encode()
+            w.add_message(chans[ch.id], msg.log_time, data, msg.publish_time, msg.sequence)
+        w.finish()
+    res = replay(moved)
+    assert res.perception == "estimator" and res.human_mismatches > 0
+    assert res.human_max_abs_diff is not None and res.human_max_abs_diff > 0.005
+    bare = tmp_path / "bare.mcap"
+    McapLog(bare, RobotModel.load("ur5"), default_skeleton()).close()
+    with pytest.raises(LogError, match="metadata"):
+        replay(bare, perception="estimator")

@@ -830,3 +830,26 @@ def test_a_nominal_command_of_the_wrong_length_brakes() -> None:
     assert run.returncode == 0, run.stderr[-2000:]
     for mode, shape in json.loads(run.stdout.strip().splitlines()[-1]):
         assert mode == "brake" and shape == [NV]
+
+
+def test_a_robot_braking_on_and_off_warns_at_most_once_a_second(
+    cell: Cell, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Mode changes are warnings at most once per MODE_WARNING_PERIOD_S (with the count of the
+    ones in between), not a line per change from inside the cycle."""
+    from hrcsafe.runtime.filter import MODE_WARNING_PERIOD_S
+
+    J = SK.n_joints
+    with caplog.at_level(logging.WARNING, logger="hrcsafe.runtime"):
+        t = 0.0
+        for k in range(200):  # 0.4 s of brake / qp every other cycle
+            t = 0.002 * k
+            h = HumanState.invalid(t, J, "lost") if k % 2 else person(FAR, stamp=t)
+            cell.filter.step(t, Q_HOME, QD, h, JointVelocity(QD))
+        warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+        assert len(warned) == 1 and "brake" in warned[0]
+        t_next = MODE_WARNING_PERIOD_S + 0.01
+        cell.filter.step(t_next, Q_HOME, QD, person(FAR, stamp=t_next), JointVelocity(QD))
+        cell.filter.step(t_next, Q_HOME, QD, HumanState.invalid(t_next, J), JointVelocity(QD))
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warned) == 2 and "more mode changes since the last message" in warned[1]

@@ -34,9 +34,18 @@ tables say what is live:
     [log]
     mcap = "live.mcap"         # "" : no log; relative to the working directory
 
-Camera transforms come from the scenario's simulated set-up (``calibration = "scenario"``:
-eq. 18 and eq. 20 on simulated standing frames, as :func:`hrcsafe.sim.loop.simulate` does),
-so the camera ids must be the scenario's.  The loop runs at the bridge period
+    [calibration]              # the cell's calibration (hrcsafe calibrate writes the file)
+    file = "cell-calibration.json"   # relative to the configuration file
+    main = "main"              # the camera that sees the marker
+    marker_in_main = {xyz = [0.1, 0.2, 1.5], rpy = [0.0, 3.14, 0.0]}   # [m], [rad]
+    marker_in_robot = {xyz = [0.3, -0.3, 0.0], rpy = [0.0, 0.0, 0.0]}
+    standing_s = 3.0           # how long the person stands still for ``hrcsafe calibrate``
+
+Camera transforms, covariances and the Skeleton Bones reference come from the calibration
+file (``[calibration] file``, :mod:`hrcsafe.io.calibration_file`, written by ``hrcsafe
+calibrate``: eq. 18 and eq. 20 on frames of the person standing still); without one, from the
+scenario's simulated set-up (as :func:`hrcsafe.sim.loop.simulate` does: right for a loop-back,
+and then the camera ids must be the scenario's).  The loop runs at the bridge period
 (``loop.bridge_period``, which is also the UR adapter's ``ur.period``).
 """
 
@@ -51,17 +60,22 @@ from typing import Any
 from hrcsafe.config import (
     MAX_SETTINGS_FILE_BYTES,
     Instance,
+    Number,
+    Numbers,
     Settings,
     choice,
     custom,
     instance,
     integer,
     number,
+    numbers,
+    optional,
     read_limited,
     sequence,
     text,
 )
-from hrcsafe.errors import ConfigError
+from hrcsafe.errors import ConfigError, GeometryError
+from hrcsafe.geometry.transforms import RigidTransform
 from hrcsafe.settings import PRESETS
 
 #: Longest live run [s] (a day); ``duration_s = 0`` runs until interrupted.
@@ -138,15 +152,28 @@ class LiveCamera(Settings):
     Attributes
     ----------
     id : str
-        The camera id (a camera of the scenario's ``[tracking]`` set-up).
+        The camera id (a camera of the calibration file; without one, of the scenario's
+        ``[tracking]`` set-up).
     topic : str
         Its topic ("" : ``hrcsafe/skeleton/<id>``).
+    position_var : tuple of 3 float, optional
+        The variances [m^2] of its joint positions along its own axes, which ``hrcsafe
+        calibrate`` writes into the calibration file (unset: the paper's,
+        :class:`~hrcsafe.tracking.settings.FusionCamera`).
+    quaternion_var : tuple of 4 float, optional
+        The variances of its joint quaternions (w, x, y, z), likewise.
     """
 
     section = "cameras"
 
     id: str = text()
     topic: str = text("", empty=True)
+    position_var: tuple[float, float, float] | None = optional(
+        numbers(n=3, lo=0.0, hi=1.0, lo_open=True, unit="m^2")
+    )
+    quaternion_var: tuple[float, float, float, float] | None = optional(
+        numbers(n=4, lo=0.0, hi=1.0, lo_open=True)
+    )
 
 
 @dataclass(frozen=True)
@@ -184,6 +211,105 @@ class LiveLog(Settings):
 
 
 @dataclass(frozen=True)
+class LiveRealtime(Settings):
+    """``[realtime]``: how the safety loop's thread is scheduled
+    (:mod:`hrcsafe.cell.realtime`; what the computer refuses is reported in the summary's
+    ``realtime``, and the run goes on with normal scheduling).
+
+    Attributes
+    ----------
+    priority : int
+        ``SCHED_FIFO`` priority of the loop's thread (1..99; 0: normal scheduling).  Needs
+        ``CAP_SYS_NICE`` or an ``rtprio`` limit.
+    cpus : tuple of int
+        CPUs the loop's thread may run on (empty: any).
+    """
+
+    section = "realtime"
+
+    priority: int = integer(0, lo=0, hi=99)
+    cpus: tuple[int, ...] = sequence(Number(0, 4095, integer=True), n_max=64)
+
+
+#: Largest coordinate [m] of a marker position (a cell is a few metres across).
+MARKER_RANGE_M = 20.0
+#: Largest roll, pitch or yaw [rad] of a marker pose.
+MARKER_ANGLE_RAD = 2.0 * math.pi
+_POSE = "a table {xyz = [x, y, z] m, rpy = [roll, pitch, yaw] rad}"
+
+
+def _marker_pose(key: str, value: Any) -> RigidTransform | None:
+    """A marker pose table ``{xyz = [..], rpy = [..]}`` as a :class:`RigidTransform`
+    (``RigidTransform.from_rpy_xyz``); ``None`` stays unset."""
+    if value is None or isinstance(value, RigidTransform):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(key, value, _POSE)
+    for k in value:
+        if k not in ("xyz", "rpy"):
+            raise ConfigError(f"{key}.{k}", value[k], "one of the keys rpy, xyz")
+    parts = []
+    for k, hi, unit in (("xyz", MARKER_RANGE_M, "m"), ("rpy", MARKER_ANGLE_RAD, "rad")):
+        if k not in value:
+            raise ConfigError(f"{key}.{k}", None, f"3 numbers [{unit}] (it is missing)")
+        check = Numbers(Number(-hi, hi, unit=unit), n=3)
+        parts.append(check(f"{key}.{k}", value[k]))
+    xyz, rpy = parts
+    try:
+        return RigidTransform.from_rpy_xyz(rpy, xyz)
+    except GeometryError as exc:  # pragma: no cover - finite 3-vectors always make one
+        raise ConfigError(key, value, str(exc)) from None
+
+
+_BAD_POSE = {
+    "nan": {"xyz": [math.nan, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]},
+    "inf": {"xyz": [0.0, 0.0, 0.0], "rpy": [math.inf, 0.0, 0.0]},
+    "wrong_type": [0.0, 0.0, 0.0],
+    "out_of_range": {"xyz": [1e3, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]},
+}
+
+
+@dataclass(frozen=True)
+class LiveCalibration(Settings):
+    """``[calibration]``: where the cell's calibration comes from, and how ``hrcsafe
+    calibrate`` makes it.
+
+    Attributes
+    ----------
+    file : str
+        The calibration document (:mod:`hrcsafe.io.calibration_file`), relative to the
+        configuration file; "" : the scenario's simulated set-up (a loop-back; a real cell
+        must give a file).
+    main : str
+        The camera that sees the marker (eq. 20; "" : the first of ``[[cameras]]``).
+    marker_in_main : RigidTransform, optional
+        The marker's pose as the main camera detects it, :math:`T^{K_A}_{A}` (a table
+        ``{xyz = [..] m, rpy = [..] rad}``, ``RigidTransform.from_rpy_xyz``); unset on a
+        loop-back: the scenario's.
+    marker_in_robot : RigidTransform, optional
+        The marker's pose in the robot base frame, :math:`T^{R}_{A}` (likewise).
+    standing_s : float
+        How long [s] ``hrcsafe calibrate`` records the person standing still.
+    """
+
+    section = "calibration"
+
+    file: str = text("", empty=True)
+    main: str = text("", empty=True)
+    marker_in_main: RigidTransform | None = custom(None, _marker_pose, _POSE, bad=_BAD_POSE)
+    marker_in_robot: RigidTransform | None = custom(None, _marker_pose, _POSE, bad=_BAD_POSE)
+    standing_s: float = number(3.0, lo=0.5, hi=60.0, lo_open=True, unit="s")
+
+    def check(self) -> None:
+        given = (self.marker_in_main is not None, self.marker_in_robot is not None)
+        if given[0] != given[1]:
+            missing = "marker_in_robot" if given[0] else "marker_in_main"
+            raise ConfigError(
+                f"calibration.{missing}", None, f"{_POSE}: both marker poses or neither"
+            )
+
+
+@dataclass(frozen=True)
 class LiveConfig(Settings):
     """A live cell (module docstring).
 
@@ -199,7 +325,7 @@ class LiveConfig(Settings):
         How long to run [s] (0: until interrupted).
     status_period_s : float
         Period [s] of the status line on stderr.
-    robot, ur, transport, cameras, publishers, log
+    robot, ur, transport, cameras, publishers, log, calibration, realtime
         The tables above (``ur``: :class:`~hrcsafe.io.ur_rtde.URSettings` keys).
     source : str
         Where the configuration was read from.
@@ -224,6 +350,8 @@ class LiveConfig(Settings):
     cameras: tuple[LiveCamera, ...] = sequence(Instance(LiveCamera), n_min=1, n_max=16)
     publishers: tuple[LivePublisher, ...] = sequence(Instance(LivePublisher), n_max=16)
     log: LiveLog = instance(LiveLog, factory=LiveLog)
+    calibration: LiveCalibration = instance(LiveCalibration, factory=LiveCalibration)
+    realtime: LiveRealtime = instance(LiveRealtime, factory=LiveRealtime)
     source: str = text("<string>", empty=True)
 
     def check(self) -> None:
@@ -238,6 +366,10 @@ class LiveConfig(Settings):
             raise ConfigError("publishers.cameras", played, "each camera played once")
         if self.robot.backend == "ur" and not (self.robot.host or self.ur.get("host")):
             raise ConfigError("robot.host", "", "the UR arm's address (backend = 'ur')")
+        if self.calibration.main and self.calibration.main not in ids:
+            raise ConfigError(
+                "calibration.main", self.calibration.main, f"one of the cameras {ids}"
+            )
 
     def scenario_path(self) -> str:
         """The scenario as :func:`~hrcsafe.sim.scenario.load_scenario` takes it: a built-in
@@ -248,6 +380,21 @@ class LiveConfig(Settings):
             if not p.is_absolute():
                 return str(Path(self.source).resolve().parent / p)
         return s
+
+    def main_camera(self) -> str:
+        """The camera that sees the marker (``calibration.main``, else the first camera)."""
+        return self.calibration.main or self.cameras[0].id
+
+    def calibration_path(self) -> str:
+        """The calibration file (``calibration.file``) resolved against the configuration
+        file's folder ("" : none)."""
+        return self._relative(self.calibration.file)
+
+    def _relative(self, name: str) -> str:
+        p = Path(name)
+        if name and not p.is_absolute() and self.source not in ("", "<string>"):
+            return str(Path(self.source).resolve().parent / p)
+        return name
 
     def topic(self, camera: LiveCamera) -> str:
         """Camera ``camera``'s topic."""

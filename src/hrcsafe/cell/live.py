@@ -31,31 +31,39 @@ from __future__ import annotations
 import gc
 import logging
 import math
-import os
 import signal
 import subprocess
-import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import ExitStack, contextmanager
+from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from typing import IO, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hrcsafe.cell.config import MAX_LIVE_S, LiveConfig
+from hrcsafe.cell.processes import (
+    EPOCH_LEAD_S,
+    PUBLISHER_READY_S,
+    SensorClock,
+    start_epoch,
+    start_publishers,
+    wait_ready,
+)
+from hrcsafe.cell.realtime import apply_realtime, normal_scheduling
 from hrcsafe.cell.shadow import ShadowRobot, ur_state_reader
 from hrcsafe.control.nominal import PathTracker
 from hrcsafe.errors import ConfigError, HrcsafeError
-from hrcsafe.human.skeleton import default_skeleton
+from hrcsafe.human.motion import HumanMotion
+from hrcsafe.human.skeleton import Skeleton, default_skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.io.ur_rtde import URRTDERobot, URSettings
 from hrcsafe.robot.interface import JointState, Robot
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.clock import WallClock
 from hrcsafe.runtime.controllers import build_controller
-from hrcsafe.runtime.estimator import HumanStateEstimator
+from hrcsafe.runtime.estimator import Calibration, HumanStateEstimator
 from hrcsafe.runtime.filter import Command
 from hrcsafe.runtime.runtime import CycleObserver, SafetyRuntime, Schedule
 from hrcsafe.runtime.settings import PRESET_TRACKING, tracking_table
@@ -63,18 +71,12 @@ from hrcsafe.settings import controller_settings, loop_settings
 from hrcsafe.sim.humans import build_human, joint_positions_many
 from hrcsafe.sim.loop import build_path
 from hrcsafe.sim.metrics import score_run
-from hrcsafe.sim.perception import simulate_setup, tracking_setup
+from hrcsafe.sim.perception import TrackingSetup, simulate_setup, tracking_setup
 from hrcsafe.sim.scenario import Scenario, load_scenario
 
 FloatArray = NDArray[np.float64]
 
 log = logging.getLogger("hrcsafe.live")
-
-#: How long [s] the runtime waits for its publisher processes to be ready (they import the
-#: package and compute their frames first).
-PUBLISHER_READY_S = 120.0
-#: Time [s] between the publishers being ready and their cameras' time 0.
-EPOCH_LEAD_S = 0.5
 
 
 class _Monitor:
@@ -161,32 +163,6 @@ class _Monitor:
         }
 
 
-class _SensorClock:
-    """The cameras' clock: system time [s] since their ``epoch`` (``-inf`` before it is set)."""
-
-    def __init__(self) -> None:
-        self.epoch = math.inf
-
-    def now(self) -> float:
-        return time.time() - self.epoch
-
-
-class _LoggedSource:
-    """A skeleton source whose frames are also written to the MCAP log (at the runtime's
-    time: the sensors' time less ``offset`` [s])."""
-
-    def __init__(self, source: Any, mcap: Any, offset: float) -> None:
-        self.source = source
-        self.mcap = mcap
-        self.offset = offset
-
-    def poll(self, t: float) -> list[Any]:
-        frames = self.source.poll(t)
-        for f in frames:
-            self.mcap.frame(t - self.offset, f)
-        return list(frames)
-
-
 class _Watched:
     """A :class:`~hrcsafe.robot.interface.Robot` that remembers every joint state it reported
     (with the runtime's time), for the true separation of a loop-back run."""
@@ -212,7 +188,7 @@ class _Watched:
         self.robot.stop()
 
 
-def _scenario(config: LiveConfig) -> Scenario:
+def live_scenario(config: LiveConfig) -> Scenario:
     scenario = load_scenario(config.scenario_path())
     if PRESET_TRACKING[config.preset]:
         scenario = scenario.with_changes(
@@ -221,67 +197,55 @@ def _scenario(config: LiveConfig) -> Scenario:
     return scenario
 
 
-def _publisher_command(source: str, cameras: Sequence[str], endpoint: str) -> list[str]:
-    cmd = [sys.executable, "-m", "hrcsafe", "publish-skeleton", source, "--connect", endpoint]
-    for cid in cameras:
-        cmd += ["--camera", cid]
-    cmd += ["--wait-epoch", "--quiet"]
-    return cmd
+def cell_calibration(
+    config: LiveConfig,
+    setup: TrackingSetup,
+    motion: HumanMotion,
+    skeleton: Skeleton,
+    seed: int,
+) -> Calibration:
+    """The calibration the estimator of a live run is built with, for the configuration's
+    cameras only.
 
+    The document of ``[calibration] file`` (:func:`~hrcsafe.io.calibration_file.
+    read_calibration`; a real cell's, written by ``hrcsafe calibrate``); without a file, the
+    scenario's simulated set-up (:func:`~hrcsafe.sim.perception.simulate_setup`: eq. 18 and
+    eq. 20 on simulated standing frames, right for a loop-back).
 
-@contextmanager
-def _publishers(config: LiveConfig, scenario_source: str) -> Iterator[list[subprocess.Popen[str]]]:
-    """Start the ``[[publishers]]`` processes; stop them on exit."""
-    procs: list[subprocess.Popen[str]] = []
-    endpoint = config.transport.listen[0] if config.transport.listen else ""
-    try:
-        for pub in config.publishers:
-            if not endpoint:
-                raise ConfigError("transport.listen", [], "an endpoint the publishers connect to")
-            cmd = _publisher_command(pub.source or scenario_source, pub.cameras, endpoint)
-            procs.append(
-                subprocess.Popen(
-                    cmd,
-                    stdin=subprocess.PIPE,
-                    stdout=subprocess.PIPE,
-                    text=True,
-                    env={**os.environ, "HRCSAFE_QUIET_COMPILE": "1"},
-                )
-            )
-        yield procs
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
+    Parameters
+    ----------
+    config : LiveConfig
+        The cell.
+    setup : TrackingSetup
+        The scenario's simulated cameras (used without a file).
+    motion : HumanMotion
+        The scenario's person (robot base frame; used without a file).
+    skeleton : Skeleton
+        The tracked skeleton.
+    seed : int
+        The scenario's seed (used without a file).
 
+    Raises
+    ------
+    ConfigError
+        A camera of ``[[cameras]]`` that the file (``cameras.id``) or, without one, the
+        scenario does not have; a bad or unreadable file (naming its key).
+    """
+    path = config.calibration_path()
+    if path:
+        from hrcsafe.io.calibration_file import read_calibration
 
-def _wait_ready(procs: Sequence[subprocess.Popen[str]], timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    for p in procs:
-        if p.stdout is None:
-            raise HrcsafeError("a skeleton publisher was started without a pipe")
-        line = ""
-        while time.monotonic() < deadline:
-            line = p.stdout.readline()
-            if line.startswith("ready") or not line:
-                break
-        if not line.startswith("ready"):
-            raise HrcsafeError(
-                f"the skeleton publisher {p.args!r} did not get ready (exit code {p.poll()})"
-            )
-
-
-def _start_epoch(procs: Sequence[subprocess.Popen[str]], epoch: float) -> None:
-    for p in procs:
-        if p.stdin is None:
-            raise HrcsafeError("a skeleton publisher was started without a pipe")
-        p.stdin.write(f"epoch {epoch!r}\n")
-        p.stdin.flush()
+        calibration = read_calibration(path, skeleton)
+        where = f"the calibration file {path}"
+    else:
+        calibration, _ = simulate_setup(setup, motion, skeleton, seed)
+        where = "the scenario"
+    ids = list(calibration.cameras)
+    for cam in config.cameras:
+        if cam.id not in ids:
+            raise ConfigError("cameras.id", cam.id, f"a camera of {where} ({', '.join(ids)})")
+    cams = {c.id: calibration.cameras[c.id] for c in config.cameras}
+    return calibration._replace(cameras=cams)
 
 
 class LiveContext(NamedTuple):
@@ -340,7 +304,7 @@ def run_live(
     if not 0.0 <= duration <= MAX_LIVE_S:
         raise ConfigError("duration_s", duration, f"a time in [0, {MAX_LIVE_S:g}] s")
     duration = duration or MAX_LIVE_S
-    scenario = _scenario(config)
+    scenario = live_scenario(config)
     seed = int(scenario.seed)
     cset = controller_settings(config.preset, scenario.controller)
     lset = loop_settings(config.preset, cset, scenario.loop)
@@ -356,13 +320,7 @@ def run_live(
         scenario.human, skeleton, scenario.robot.base.inverse(), until_s=scenario.duration_s
     )
     setup = tracking_setup(scenario.tracking, seed)
-    ids = [c.camera_id for c in setup.cameras]
-    for cam in config.cameras:
-        if cam.id not in ids:
-            raise ConfigError("cameras.id", cam.id, f"a camera of the scenario ({', '.join(ids)})")
-    calibration, _ = simulate_setup(setup, motion, skeleton, seed)
-    cams = {c.id: calibration.cameras[c.id] for c in config.cameras}
-    calibration = calibration._replace(cameras=cams)
+    calibration = cell_calibration(config, setup, motion, skeleton, seed)
     warmup = float(setup.spec.warmup_s)
 
     def controller() -> tuple[Any, Any]:
@@ -387,7 +345,7 @@ def run_live(
     }
     with ExitStack() as stack:
         zcfg = zenoh_config(listen=config.transport.listen, connect=config.transport.connect)
-        sensor_clock = _SensorClock()
+        sensor_clock = SensorClock()
         source = ZenohSkeletonSource(
             [config.topic(c) for c in config.cameras],
             skeleton.joint_names,
@@ -396,8 +354,8 @@ def run_live(
             clock_offset_s=0.0,
         )
         stack.callback(source.close)
-        procs = stack.enter_context(_publishers(config, config.scenario_path()))
-        _wait_ready(procs, PUBLISHER_READY_S)
+        procs = stack.enter_context(start_publishers(config, config.scenario_path()))
+        wait_ready(procs, PUBLISHER_READY_S)
         # the robot side: the simulated controller process, or the real arm
         host = config.robot.host or str(config.ur.get("host", ""))
         module = rtde_module
@@ -434,16 +392,21 @@ def run_live(
         epoch = time.time() + EPOCH_LEAD_S
         source.clock_offset_s = epoch  # stamps (system time) -> the cameras' clock
         sensor_clock.epoch = epoch
-        _start_epoch(procs, epoch)
+        start_epoch(procs, epoch)
         estimator = HumanStateEstimator(
             skeleton,
             model,
             calibration,
             scenario.tracking.estimator,
             cset.ds,
-            [source if mlog is None else _LoggedSource(source, mlog, warmup)],
+            [source],
             sensor_offset_s=warmup,
         )
+        if mlog is not None:
+            # the frames each update fuses, so that a replay runs the estimator again
+            from hrcsafe.io.mcap_replay import record_perception
+
+            record_perception(estimator, mlog)
         # the first calls of the solver and the kernels, on a throwaway filter, before the
         # arm's watchdog runs (the runtime's first cycle must be as quick as the others)
         warm, _ = controller()
@@ -494,9 +457,16 @@ def run_live(
         if on_start is not None:
             on_start(LiveContext(procs, clock, watched))
         previous = _install_signal_handlers(stop_event)
+        rt = config.realtime
+        realtime = apply_realtime(rt.priority, rt.cpus)
+        summary["realtime"] = realtime.as_dict()
+        for problem in realtime.problems:
+            log.warning("%s", problem)
         try:
             stats = runtime.run(clock, duration, should_stop=should_stop)
         finally:
+            if realtime.policy != "other":
+                normal_scheduling()
             _restore_signal_handlers(previous)
             if status is not None:
                 status.write("\n")

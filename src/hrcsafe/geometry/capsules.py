@@ -32,6 +32,7 @@ from hrcsafe.errors import GeometryError
 from hrcsafe.geometry import _kernels
 from hrcsafe.geometry._kernels import (
     capsule_pairs_kernel,
+    min_pair_distance,
     min_pair_distance_batch,
     point_segment_kernel,
     segment_pairs_kernel,
@@ -48,6 +49,7 @@ __all__ = [
     "capsule_pair_distances",
     "closest_point_on_segment",
     "closest_points_segment_segment",
+    "min_capsule_distance",
     "min_capsule_distances",
     "point_capsule_distance",
     "segment_hits_capsules",
@@ -500,6 +502,29 @@ def segment_hits_capsules(
     out = np.empty((p1_.shape[0], a_.shape[0]), dtype=bool)
     segments_hit_kernel(p0_, p1_, a_, b_, r_, out)
     return out
+
+
+def min_capsule_distance(
+    ra: FloatArray,
+    rb: FloatArray,
+    rr: FloatArray,
+    ha: FloatArray,
+    hb: FloatArray,
+    hr: FloatArray,
+    valid: NDArray[np.bool_],
+) -> tuple[float, int, int]:
+    """The smallest robot-human capsule distance at one instant: :func:`min_capsule_distances`
+    for ``K = 1`` without its checks, for a caller that calls it every cycle with arrays it
+    built itself (float64 ``ra, rb`` (n, 3), ``rr`` (n,), ``ha, hb`` (m, 3), ``hr`` (m,), bool
+    ``valid`` (m,): the braking check).
+
+    Returns ``(distance [m], robot capsule, human capsule)``: ``(+inf, -1, -1)`` without a
+    valid human capsule, a ``nan`` distance when a value read is not finite (never a number
+    that looks safe).
+    """
+    which = np.empty(2, dtype=np.int64)
+    d = min_pair_distance(ra, rb, rr, ha, hb, hr, valid, which)
+    return float(d), int(which[0]), int(which[1])
 
 
 def min_capsule_distances(

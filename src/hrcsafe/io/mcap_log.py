@@ -17,8 +17,13 @@ topic                     schema                       content
 ``/hrcsafe/barriers``     ``hrcsafe.BarrierRows``      per row: link, body capsule, distance
                                                        to its margin h [m], its rate [m/s]
 ``/hrcsafe/camera/<id>``  ``hrcsafe.SkeletonFrame``    each frame of camera ``<id>`` as it
-                                                       reached the estimator (:meth:`McapLog.
-                                                       frame`; live runs)
+                                                       reached the estimator (runs with
+                                                       cameras in the loop)
+``/hrcsafe/perception``   ``hrcsafe.PerceptionTick``   each update of the estimator: its time
+                                                       [s], the joint positions [rad] it was
+                                                       given, the frames it fused (written
+                                                       just before, on the camera topics;
+                                                       :meth:`McapLog.perception`)
 ``/hrcsafe/scene``        ``foxglove.SceneUpdate``     robot and human capsules (cylinders and
                                                        end spheres) and the closest pair (a
                                                        line), in frame ``base``, every
@@ -35,6 +40,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -149,6 +155,14 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "valid": {"type": "array", "items": {"type": "boolean"}},
         },
     },
+    "hrcsafe.PerceptionTick": {
+        "type": "object",
+        "properties": {
+            "t": {"type": "number"},
+            "q": _NUMBERS,
+            "frames": {"type": "integer"},
+        },
+    },
     "hrcsafe.BarrierRows": {
         "type": "object",
         "properties": {
@@ -244,6 +258,32 @@ def _num(x: float) -> float | None:
 
 def _nums(a: Any) -> list[float | None]:
     return [_num(float(x)) for x in np.asarray(a, dtype=float).ravel()]
+
+
+def _frame_payload(frame: SkeletonFrame) -> dict[str, Any]:
+    """A camera frame as its ``hrcsafe.SkeletonFrame`` message (:meth:`McapLog.frame`)."""
+    try:
+        p = np.asarray(frame.positions, dtype=float)
+        q = np.asarray(frame.quaternions, dtype=float)
+        return {
+            "camera_id": str(frame.camera_id),
+            "stamp": _num(float(frame.stamp)),
+            "arrival": _num(float(frame.arrival)),
+            "body": int(frame.body),
+            "positions": [_nums(r) for r in p.reshape(p.shape[0], -1)] if p.ndim == 2 else [],
+            "quaternions": [_nums(r) for r in q.reshape(q.shape[0], -1)] if q.ndim == 2 else [],
+            "valid": [bool(x) for x in np.asarray(frame.valid, dtype=bool).ravel()],
+        }
+    except (TypeError, ValueError, OverflowError):
+        return {
+            "camera_id": str(getattr(frame, "camera_id", "")),
+            "stamp": None,
+            "arrival": None,
+            "body": 0,
+            "positions": [],
+            "quaternions": [],
+            "valid": [],
+        }
 
 
 def _time(ns: int) -> dict[str, int]:
@@ -359,7 +399,7 @@ class McapLog(Closing):
             self._writer.add_metadata("hrcsafe", {str(k): str(v) for k, v in metadata.items()})
         self._joint_names = [str(n) for n in robot.model.names[1:]]
         self._next_scene = -math.inf
-        self._frame_schema = -1
+        self._lazy_schemas: dict[str, int] = {}
         self._seq = 0
         self.messages = 0
         self._closed = False
@@ -383,40 +423,44 @@ class McapLog(Closing):
             raise OutputError(str(self.path), "the MCAP log is closed")
         self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
 
+    def _lazy_channel(self, topic: str, schema: str) -> None:
+        """Register ``topic`` (schema ``schema``) at its first message."""
+        if topic in self._channels:
+            return
+        sid = self._lazy_schemas.get(schema)
+        if sid is None:
+            sid = self._lazy_schemas[schema] = self._writer.register_schema(
+                name=schema, encoding="jsonschema", data=json.dumps(SCHEMAS[schema]).encode()
+            )
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=sid
+        )
+
+    def perception(self, t: float, q: FloatArray, frames: Sequence[SkeletonFrame]) -> None:
+        """Log one update of the estimator at runtime time ``t`` [s] (the
+        :class:`~hrcsafe.runtime.estimator.PerceptionRecorder` interface): each frame it fuses,
+        in that order (:meth:`frame`), then ``/hrcsafe/perception`` with ``t``, the joint
+        positions ``q`` [rad] and the number of frames."""
+        for f in frames:
+            self.frame(t, f)
+        self._lazy_channel("/hrcsafe/perception", "hrcsafe.PerceptionTick")
+        self._write(
+            "/hrcsafe/perception",
+            max(0, round(float(t) * 1e9)),
+            {"t": float(t), "q": _nums(q), "frames": len(frames)},
+        )
+
     def frame(self, t: float, frame: SkeletonFrame) -> None:
         """Log one camera frame as it reached the estimator at runtime time ``t`` [s], on
         ``/hrcsafe/camera/<camera id>`` (schema ``hrcsafe.SkeletonFrame``: its capture
         ``stamp`` and ``arrival`` on the sensors' clock [s], camera-frame positions [m],
-        quaternions, valid joints; invalid joints' values as 0)."""
+        quaternions, valid joints; a non-finite value as ``null``; a frame whose values are
+        not numbers at all as an empty one, which the estimator drops as malformed)."""
         if self._closed:
             raise OutputError(str(self.path), "the MCAP log is closed")
         topic = f"/hrcsafe/camera/{frame.camera_id}"
-        if topic not in self._channels:
-            if self._frame_schema < 0:
-                self._frame_schema = self._writer.register_schema(
-                    name="hrcsafe.SkeletonFrame",
-                    encoding="jsonschema",
-                    data=json.dumps(SCHEMAS["hrcsafe.SkeletonFrame"]).encode(),
-                )
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=self._frame_schema
-            )
-        v = np.asarray(frame.valid, dtype=bool)
-        p = np.where(v[:, None], np.asarray(frame.positions, dtype=float), 0.0)
-        q = np.where(v[:, None], np.asarray(frame.quaternions, dtype=float), 0.0)
-        self._write(
-            topic,
-            max(0, round(float(t) * 1e9)),
-            {
-                "camera_id": str(frame.camera_id),
-                "stamp": _num(float(frame.stamp)),
-                "arrival": _num(float(frame.arrival)),
-                "body": int(frame.body),
-                "positions": [_nums(r) for r in p],
-                "quaternions": [_nums(r) for r in q],
-                "valid": [bool(x) for x in v],
-            },
-        )
+        self._lazy_channel(topic, "hrcsafe.SkeletonFrame")
+        self._write(topic, max(0, round(float(t) * 1e9)), _frame_payload(frame))
 
     def __call__(self, t: float, cmd: Command, human: HumanState) -> None:
         """Log one cycle: the command ``cmd`` computed at runtime time ``t`` [s] from the

@@ -4,9 +4,10 @@
 caller's thread: in a 500 Hz wall-clock loop that is most of the cycle's time (measured on the
 live loop-back, 2 cores: with the log in the loop the period's p99 was 12.5 ms against 3.9 ms
 without).  :class:`McapLogProcess` has the same observer interface (``log(t, cmd, human)``,
-``log.frame(t, frame)``, a context manager); in the loop it only copies what the log needs (the
-joint state, the command, the human state, the barrier rows, the capsules: a few kB of arrays)
-into a bounded queue.  A child process (``spawn``) holds the :class:`McapLog` and writes the
+``log.frame(t, frame)``, ``log.perception(t, q, frames)``, ``log.add_metadata``, a context
+manager); in the loop it only copies what the log needs (the joint state, the command, the
+human state, the barrier rows, the capsules, the frames: a few kB of arrays) into a bounded
+queue.  A child process (``spawn``) holds the :class:`McapLog` and writes the
 same file as the in-loop log would, message for message.
 
 The child is started with ``multiprocessing``'s ``spawn`` method, which imports the caller's
@@ -24,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing as mp
 import queue
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple, cast
 
@@ -120,6 +122,10 @@ def _run_writer(
                 log(t, cast(Command, cyc), human)
             elif item[0] == "frame":
                 log.frame(item[1], item[2])
+            elif item[0] == "perception":
+                log.perception(item[1], item[2], item[3])
+            elif item[0] == "metadata":
+                log.add_metadata(item[1], item[2])
             else:  # "end"
                 log.add_metadata("hrcsafe_end", {"dropped_records": str(item[1])})
                 return
@@ -196,6 +202,14 @@ class McapLogProcess(Closing):
     def frame(self, t: float, frame: SkeletonFrame) -> None:
         """Queue one camera frame (never blocks)."""
         self._put(("frame", float(t), frame))
+
+    def perception(self, t: float, q: FloatArray, frames: Sequence[SkeletonFrame]) -> None:
+        """Queue one update of the estimator (:meth:`McapLog.perception`; never blocks)."""
+        self._put(("perception", float(t), np.array(q, dtype=float), list(frames)))
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Queue a metadata record (:meth:`McapLog.add_metadata`)."""
+        self._put(("metadata", str(name), {str(k): str(v) for k, v in data.items()}))
 
     def close(self) -> None:
         """Let the writer finish the file (waits up to :data:`CLOSE_TIMEOUT_S`); idempotent."""

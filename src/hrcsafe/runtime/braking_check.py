@@ -30,12 +30,13 @@ does at up to ``human_speed``.
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hrcsafe.geometry.capsules import min_capsule_distances
+from hrcsafe.geometry.capsules import min_capsule_distance
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState, inflated_radii
 from hrcsafe.robot.model import RobotModel
@@ -110,6 +111,7 @@ class BrakingCheck:
         self.samples = samples
         self._frac = np.linspace(0.0, 1.0, samples + 1)
         self._last: tuple[HumanState, Any] | None = None
+        self._indices: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]] = {}
         # the arm's reach from its base, taken at q = 0 (the UR arms' stretched pose: their
         # farthest capsule end point); for an arm whose q = 0 is folded this underestimates the
         # reach, and a bound from the joint placements would be the general one
@@ -124,39 +126,43 @@ class BrakingCheck:
         a = self.deceleration
         speed = np.abs(qd1)
         t_stop = float(speed.max(initial=0.0)) / a
-        tau = self._frac[:, None] * t_stop
-        t_k = speed / a
-        tt = np.minimum(tau, t_k[None, :])
-        return q1[None, :] + np.sign(qd1)[None, :] * (speed * tt - 0.5 * a * tt * tt), t_stop
+        # each joint at tau_j stops at min(tau_j, T_k), T_k = |qd_k| / a
+        tt = np.minimum(self._frac[:, None] * t_stop, speed / a)
+        return q1 + np.sign(qd1) * (speed * tt - 0.5 * a * tt * tt), t_stop
+
+    def _index(self, n_joints: int) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
+        """Proximal and distal joints and radii [m] of every body capsule of ``n_joints``
+        stacked joints (one person or several)."""
+        idx = self._indices.get(n_joints)
+        if idx is None:
+            sk = self.skeleton
+            people = n_joints // sk.n_joints
+            off = (np.arange(people, dtype=np.int64) * sk.n_joints)[:, None]
+            idx = (
+                np.ascontiguousarray((sk.capsule_proximal[None, :] + off).ravel()),
+                np.ascontiguousarray((sk.capsule_distal[None, :] + off).ravel()),
+                np.ascontiguousarray(np.tile(sk.capsule_radius, people), dtype=np.float64),
+            )
+            self._indices[n_joints] = idx
+        return idx
 
     def _people_of(
         self, human: HumanState, reuse: bool
     ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]] | None:
-        """The body capsules of ``human`` as the distance function takes them at every sample
-        (axis ends ``(K, m, 3)``, inflated radii, validity ``(K, m)``), or ``None`` when no
-        capsule is valid; with ``reuse``, those of the previous call if it was for this same
-        state (the filter checks the state of one cycle again for each blend)."""
+        """The body capsules of ``human`` (axis ends ``(m, 3)``, inflated radii, validity), or
+        ``None`` when no capsule is valid; with ``reuse``, those of the previous call if it was
+        for this same state (the filter checks the state of one cycle again for each blend)."""
         cached = self._last
         if reuse and cached is not None and cached[0] is human:
             return cached[1]
-        sk = self.skeleton
-        J = sk.n_joints
-        P = human.positions.shape[0] // J
-        off = (np.arange(P, dtype=np.int64) * J)[:, None]
-        prox = (sk.capsule_proximal[None, :] + off).ravel()
-        dist = (sk.capsule_distal[None, :] + off).ravel()
-        hr = inflated_radii(np.tile(sk.capsule_radius, P), prox, dist, human)
-        valid = human.joint_valid[prox] & human.joint_valid[dist]
+        jv = human.joint_valid
+        prox, dist, radius = self._index(jv.shape[0])
+        valid = jv[prox] & jv[dist]
         out = None
         if valid.any():
-            K = self._frac.shape[0]
-            pos = np.where(human.joint_valid[:, None], human.positions, 0.0)
-            out = (
-                np.broadcast_to(pos[prox], (K, prox.shape[0], 3)),
-                np.broadcast_to(pos[dist], (K, dist.shape[0], 3)),
-                hr,
-                np.broadcast_to(valid, (K, valid.shape[0])),
-            )
+            pos = human.positions if jv.all() else np.where(jv[:, None], human.positions, 0.0)
+            hr = np.ascontiguousarray(inflated_radii(radius, prox, dist, human), dtype=np.float64)
+            out = (pos[prox], pos[dist], hr, valid)
         self._last = (human, out)
         return out
 
@@ -175,24 +181,28 @@ class BrakingCheck:
         same cycle), and its capsules need not be rebuilt."""
         q1 = q + qd * dt + 0.5 * qdd * dt * dt
         qd1 = qd + qdd * dt
+        people = self._people_of(human, reuse)
         Q, t_stop = self.braking_trajectory(q1, qd1)
+        if people is None:
+            return BrakingCheckResult(True, float("inf"), t_stop, -1, -1)
+        ha, hb, hr, valid = people
         ra, rb = self.robot.capsules_at_many(Q)
         step = t_stop / self.samples
         # how far a capsule's points can move between two samples (half of it: the nearer
         # sample), from the speeds of the joints that move it
         between = 0.5 * step * (self.robot.chain_mask @ np.abs(qd1)) * self.reach
         rr = self.robot.capsules.radius + between
-        people = self._people_of(human, reuse)
-        if people is None:
-            return BrakingCheckResult(True, float("inf"), t_stop, -1, -1)
-        ha, hb, hr, valid = people
         # at sample j the arm is within `between` of where it is at any instant up to half a
         # step later, when a body part has moved at most v_H (T_r + dt + tau_j + step / 2)
-        tau = np.minimum(self._frac * t_stop + 0.5 * step, t_stop)
         # (the growth is the same for every body part at a sample: it comes off the distance)
+        tau = np.minimum(self._frac * t_stop + 0.5 * step, t_stop)
         growth = self.human_speed * (self.reaction_time + dt + tau)
-        d, ri, hj = min_capsule_distances(ra, rb, rr, ha, hb, hr, valid)
-        d = d - growth
-        k = int(np.argmin(d))
-        clearance = float(d[k])
-        return BrakingCheckResult(clearance > 0.0, clearance, t_stop, int(ri[k]), int(hj[k]))
+        clearance, ri, hj = math.inf, -1, -1
+        for k in range(Q.shape[0]):
+            d, i, j = min_capsule_distance(ra[k], rb[k], rr, ha, hb, hr, valid)
+            d -= float(growth[k])
+            if not d >= clearance:  # the smallest, and a nan (never safe) wins
+                clearance, ri, hj = d, i, j
+                if math.isnan(d):
+                    break
+        return BrakingCheckResult(clearance > 0.0, clearance, t_stop, ri, hj)

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -91,6 +91,20 @@ class Calibration(NamedTuple):
     bones: BoneReference
     tracked: BoolArray
     body: BoolArray | None = None
+
+
+@runtime_checkable
+class PerceptionRecorder(Protocol):
+    """What records the estimator's inputs (an MCAP log): ``perception(t, q, frames)`` is
+    called at every :meth:`HumanStateEstimator.update` with the runtime time ``t`` [s], the
+    joint positions ``q`` [rad] and the frames taken, in the order they are fused; with these,
+    :func:`hrcsafe.io.mcap_replay.replay` runs the same estimator again."""
+
+    def perception(self, t: float, q: FloatArray, frames: Sequence[SkeletonFrame]) -> None:
+        """Record one update's inputs."""
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Record what the estimator was built with (once, before the first update)."""
 
 
 class EstimatorCounters(NamedTuple):
@@ -172,6 +186,8 @@ class HumanStateEstimator:
         Where :meth:`update` takes frames from.
     sensor_offset_s : float
         Sensor time minus runtime time [s]: frames are stamped and polled on the sensors' clock.
+    recorder : PerceptionRecorder, optional
+        Told every update's inputs (:attr:`recorder`; an MCAP log).
     """
 
     def __init__(
@@ -184,6 +200,7 @@ class HumanStateEstimator:
         sources: Sequence[SkeletonSource] = (),
         *,
         sensor_offset_s: float = 0.0,
+        recorder: PerceptionRecorder | None = None,
     ) -> None:
         self.skeleton = skeleton
         self.robot = robot
@@ -192,6 +209,7 @@ class HumanStateEstimator:
         self.ds = float(ds)
         self.sources = tuple(sources)
         self.sensor_offset_s = float(sensor_offset_s)
+        self.recorder = recorder
         # body id -> person; the set-up person (body 0) from the start
         self._people: dict[int, _Person] = {0: _Person(skeleton, calibration, settings)}
         self._last_t = 0.0
@@ -263,6 +281,8 @@ class HumanStateEstimator:
         for src in self.sources:
             arrived.extend(src.poll(tau))
         arrived.sort(key=lambda f: f.arrival)
+        if self.recorder is not None:
+            self.recorder.perception(t, q, arrived)
         self.process(arrived, tau)
         return self.estimate(t, q)
 

@@ -43,6 +43,7 @@ cost, the solution's checks) and DAQP's native solve.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Sequence
 from typing import Literal, NamedTuple
@@ -112,6 +113,8 @@ JOINT_SPEED_FACTOR = 2.0
 #: Shares of the way from a command that fails the braking check to braking that the filter
 #: tries, in this order, before it brakes (:meth:`SafetyFilter._second_check`).
 BRAKING_CHECK_BLENDS = (0.25, 0.5, 0.75)
+#: Shortest time [s] between two warnings of a mode change (the others at debug level).
+MODE_WARNING_PERIOD_S = 1.0
 
 
 class Command(NamedTuple):
@@ -245,6 +248,8 @@ class SafetyFilter:
         self.errors = 0
         self.contract_violations = 0
         self._last_mode: Mode = "qp"
+        self._warned_t = -math.inf
+        self._changes = 0
         self._failing = False
         nv = robot.nv
         self._q_lo = robot.q_lower - JOINT_STATE_TOL_RAD
@@ -258,12 +263,28 @@ class SafetyFilter:
         self._zero.flags.writeable = False
 
     def _note(self, mode: Mode, t: float, count: int, reason: str) -> None:
-        """Log a change of mode once (a warning), every further cycle at debug level."""
+        """Log a change of mode (a warning, at most one per :data:`MODE_WARNING_PERIOD_S`
+        with the number of changes since the last one; the others and every further cycle at
+        debug level: a robot braking on and off near a person would otherwise write hundreds
+        of lines a second from inside the cycle)."""
         if mode != self._last_mode:
+            self._changes += 1
             if mode == "qp":
-                log.info("t=%.3f s: QP feasible again, normal operation resumes", t)
+                log.info("t=%.3f s: normal operation resumes", t)
+            elif not t - self._warned_t < MODE_WARNING_PERIOD_S:
+                more = self._changes - 1
+                log.warning(
+                    "t=%.3f s: %s step %d: %s%s",
+                    t,
+                    mode,
+                    count,
+                    reason,
+                    f" ({more} more mode changes since the last message)" if more else "",
+                )
+                self._warned_t = t
+                self._changes = 0
             else:
-                log.warning("t=%.3f s: %s step %d: %s", t, mode, count, reason)
+                log.debug("t=%.3f s: %s step %d: %s", t, mode, count, reason)
         elif mode != "qp":
             log.debug("t=%.3f s: %s step %d: %s", t, mode, count, reason)
         self._last_mode = mode

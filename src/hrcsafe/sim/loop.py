@@ -33,6 +33,7 @@ from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.clock import SimulatedClock
 from hrcsafe.runtime.controllers import CONTROLLERS, build_controller
+from hrcsafe.runtime.estimator import PerceptionRecorder
 from hrcsafe.runtime.filter import Command
 from hrcsafe.runtime.runtime import CycleObserver, SafetyCycle, SafetyRuntime, Schedule
 from hrcsafe.runtime.settings import PRESET_TRACKING, tracking_table
@@ -204,7 +205,9 @@ def simulate(
         Called as ``progress(t, duration)`` about every simulated 0.1 s.
     observers : sequence of callables
         Further ``on_cycle(t, command, human)`` observers of the runtime, called after the
-        run's own recorder every cycle (an :class:`~hrcsafe.io.mcap_log.McapLog`, say).
+        run's own recorder every cycle (an :class:`~hrcsafe.io.mcap_log.McapLog`, say); the
+        first that is also a :class:`~hrcsafe.runtime.estimator.PerceptionRecorder` records
+        the estimator's inputs of a run with cameras.
     """
     cset = controller_settings(preset, scenario.controller)
     lset = loop_settings(preset, cset, scenario.loop)
@@ -263,6 +266,16 @@ def simulate(
         percept.inject(fault, int(scenario.seed))
     elif fault.kind == "solver_error":
         cycle = FaultyCycle(safety_filter, fault)
+    recorder: PerceptionRecorder | None = None
+    for o in observers:
+        if isinstance(o, PerceptionRecorder):
+            recorder = o
+            break
+    if recorder is not None and isinstance(percept, CameraPerception):
+        # an MCAP log records the estimator's inputs too, so that a replay re-runs it
+        from hrcsafe.io.mcap_replay import record_perception
+
+        record_perception(percept.estimator, recorder)
     watchers: tuple[CycleObserver, ...] = (rec, *observers)
 
     def every_watcher(t: float, cmd: Command, human: HumanState) -> None:

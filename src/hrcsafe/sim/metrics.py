@@ -13,7 +13,6 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from hrcsafe.geometry.capsules import (
-    capsule_pair_distances,
     closest_points_segment_segment,
     min_capsule_distances,
 )
@@ -60,24 +59,6 @@ class Separation:
     distance: float
     robot_capsule: int
     human_capsule: int
-
-
-def separation(
-    ra: FloatArray,
-    rb: FloatArray,
-    rr: FloatArray,
-    ha: FloatArray,
-    hb: FloatArray,
-    hr: FloatArray,
-    hvalid: NDArray[np.bool_],
-) -> Separation:
-    """Smallest capsule-capsule distance [m] between any robot and any valid human capsule."""
-    if not hvalid.any():
-        return Separation(float("inf"), -1, -1)
-    d = capsule_pair_distances(ra, rb, rr, ha, hb, hr, hvalid).distance
-    k = int(np.argmin(d))
-    i, j = divmod(k, d.shape[1])
-    return Separation(float(d[i, j]), i, j)
 
 
 def path_deviation(executed: FloatArray, nominal_samples: FloatArray) -> tuple[float, float]:
