@@ -40,6 +40,11 @@ ROWS: list[tuple[str, dict[str, Any], dict[str, Any]]] = [
     ("LKF white jerk q_j = 1000", {"model": "white_jerk", "jerk_psd": 1000.0}, {}),
     ("LKF q_step (1e-6, 1e-3, 1e-1)", {"q_step": [1e-6, 1e-3, 1e-1]}, {}),
     ("LKF q_step (1e-5, 1e-2, 3e-1)", {"q_step": [1e-5, 1e-2, 3e-1]}, {}),
+    (
+        "LKF white jerk q_j = 0.3, noise level up to 1000",
+        {"model": "white_jerk", "jerk_psd": 0.3, "noise_level_max": 1000.0},
+        {},
+    ),
 ]
 DURATION_S = 20.0
 TICK_S = 0.04

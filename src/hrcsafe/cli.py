@@ -686,7 +686,25 @@ def _validate_tracking(args: argparse.Namespace) -> int:
         _check_writable(out)
     if not args.quiet and sys.stderr.isatty():
         print("hrcsafe: running the Section 7.1 tracking experiments ...", file=sys.stderr)
-    result = tracking_experiments(out, seed=args.seed, quick=args.quick, preset=args.preset)
+    process: dict[str, Any] = {}
+    for key, value in args.set or []:
+        parts = key.split(".")
+        if (
+            parts[:2] != ["tracking", "process"]
+            or len(parts) != 4
+            or parts[2]
+            not in (
+                "lkf",
+                "ekf",
+            )
+        ):
+            raise ConfigError(
+                key, value, "a process setting (tracking.process.lkf.KEY or .ekf.KEY = VALUE)"
+            )
+        process.setdefault(parts[2], {})[parts[3]] = value
+    result = tracking_experiments(
+        out, seed=args.seed, quick=args.quick, preset=args.preset, process=process
+    )
 
     def write(out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
@@ -921,6 +939,14 @@ def build_parser() -> argparse.ArgumentParser:
         default="default",
         choices=["default", "paper"],
         help="the filters' process noise (paper: the paper's Q)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        type=_setting,
+        metavar="tracking.process.lkf.KEY=VALUE",
+        help="change one process setting over the preset's (repeatable; also .ekf.KEY), for "
+        "instance --set tracking.process.lkf.noise_level_max=1000",
     )
     p.add_argument("--quiet", action="store_true")
     _add_verbose(p)

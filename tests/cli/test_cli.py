@@ -89,6 +89,25 @@ def test_validate_tracking_quick_json(tmp_path, capsys) -> None:
     assert any(p.suffix == ".png" for p in tmp_path.iterdir())
 
 
+def test_validate_tracking_takes_process_settings(capsys) -> None:
+    """``--set tracking.process.lkf.KEY=VALUE`` changes the filters it validates (and the JSON
+    says which); another key, or a bad value, is a one-line error naming the key."""
+    argv = [
+        "validate-tracking",
+        "--quick",
+        "--json",
+        "--set",
+        "tracking.process.lkf.model=white_jerk",
+    ]
+    assert main([*argv, "--set", "tracking.process.lkf.noise_level_max=1000"]) == 0
+    lkf = json.loads(capsys.readouterr().out)["process"]["lkf"]
+    assert lkf["model"] == "white_jerk" and lkf["noise_level_max"] == 1000.0
+    assert main(["validate-tracking", "--quick", "--set", "tracking.mode=cameras"]) == 2
+    assert "tracking.process.lkf.KEY" in capsys.readouterr().err
+    assert main(["validate-tracking", "--set", "tracking.process.lkf.noise_level_max=0.5"]) == 2
+    assert "'tracking.process.lkf.noise_level_max' = 0.5" in capsys.readouterr().err
+
+
 def test_compare_json_shape(tmp_path, capsys) -> None:
     f = tmp_path / "short.toml"
     f.write_text(SHORT)

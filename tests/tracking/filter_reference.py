@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hrcsafe.errors import ConfigError
-from hrcsafe.tracking import _kernels
+from hrcsafe.tracking import _kernels, lkf
 from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.lkf import STATE_DIM as LKF_DIM
 from hrcsafe.tracking.lkf import LkfSettings
@@ -128,12 +128,31 @@ def lkf_process_noise(dt: FloatArray, settings: LkfSettings) -> FloatArray:
     return settings.jerk_psd * np.stack([np.kron(ci, I3) for ci in c])
 
 
-def lkf_predict(x: FloatArray, P: FloatArray, dt: FloatArray, settings: LkfSettings) -> None:
-    """:math:`\\xi^- = F(\\Delta t)\\,\\xi`, :math:`P^- = F P F^T + Q(\\Delta t)` in place
-    (``dt`` >= 0; ``dt = 0`` leaves a joint unchanged)."""
+def lkf_predict(
+    x: FloatArray,
+    P: FloatArray,
+    dt: FloatArray,
+    settings: LkfSettings,
+    level: FloatArray | None = None,
+) -> None:
+    """:math:`\\xi^- = F(\\Delta t)\\,\\xi`, :math:`P^- = F P F^T + e^{\\ell} Q(\\Delta t)` in
+    place (``dt`` >= 0; ``dt = 0`` leaves a joint unchanged; ``level`` :math:`\\ell` the joints'
+    log noise levels, default 0)."""
     F = transition_matrix(dt)
     x[...] = (F @ x[..., None])[..., 0]
-    P[...] = F @ P @ F.transpose(0, 2, 1) + lkf_process_noise(dt, settings)
+    Q = lkf_process_noise(dt, settings)
+    if level is not None:
+        Q = np.exp(level)[:, None, None] * Q
+    P[...] = F @ P @ F.transpose(0, 2, 1) + Q
+
+
+def noise_level_step(level: FloatArray, d2: FloatArray, settings: LkfSettings) -> FloatArray:
+    """The log noise levels after gated position innovations of squared Mahalanobis distances
+    ``d2``: :math:`\\mathrm{clip}(\\ell + \\kappa(\\min(d^2, c)/3 - 1), 0, \\ln m_{max})`."""
+    dz = lkf.NOISE_LEVEL_DEAD_ZONE
+    up = settings.noise_level_rise * (np.minimum(d2, lkf.NOISE_LEVEL_NIS_CAP) / dz - 1.0)
+    nxt = level + np.where(d2 > dz, up, settings.noise_level_rate * (d2 / 3.0 - 1.0))
+    return np.clip(nxt, 0.0, np.log(settings.noise_level_max))
 
 
 def lkf_extrapolate(x: FloatArray, dt: FloatArray) -> FloatArray:
@@ -461,7 +480,7 @@ def apply_frame(bank: TrackerBank, t: float, meas: Any) -> list[list[int]]:
     ini = vis & (since > g.reinit_after_s)
     gated = vis & ~ini
     dt = np.where(gated, t - s.t_f, 0.0)
-    lkf_predict(s.lx, s.lP, dt[0], ps.lkf)
+    lkf_predict(s.lx, s.lP, dt[0], ps.lkf, s.level)
     ekf_predict(s.ex, s.eP, dt[1], ps.ekf)
     s.t_f[vis] = t
     # innovations; occluded joints carry placeholder measurements (finite, never used)
@@ -476,6 +495,17 @@ def apply_frame(bank: TrackerBank, t: float, meas: Any) -> list[list[int]]:
     excess = jump - allowance
     gv = warm & (excess > v_max * tau)
     ga = warm & (excess > a_max * tau**2)
+    if ps.lkf.noise_level_max > 1.0:
+        # a level that rises adds its extra noise to the prediction before the gates
+        new = np.where(gated[0], noise_level_step(s.level, d2[0], ps.lkf), s.level)
+        rise = new > s.level
+        if rise.any():
+            extra = np.exp(new) - np.exp(s.level)
+            s.lP[rise] += extra[rise, None, None] * lkf_process_noise(dt[0], ps.lkf)[rise]
+            r_p, S_p = lkf_innovation(s.lx, s.lP, meas.positions, c.Rp)
+            Si_p = inv_batch(S_p)
+            d2[0] = np.where(rise, mahalanobis_sq(r_p, Si_p), d2[0])
+        s.level[...] = new
     gm = gated & (d2 > g.chi2_threshold)
     rej = gv | ga | gm
     acc = gated & ~rej
@@ -483,6 +513,7 @@ def apply_frame(bank: TrackerBank, t: float, meas: Any) -> list[list[int]]:
     joseph_update(s.lx, s.lP, r_p, Si_p, c.Rp, acc[0])
     ekf_update(s.ex, s.eP, r_q, Si_q, c.Rq, acc[1])
     lkf_initialise(s.lx, s.lP, meas.positions, c.Rp, ini[0], ps.lkf)
+    s.level[ini[0]] = 0.0
     ekf_initialise(s.ex, s.eP, meas.quaternions, c.Rq, ini[1], ps.ekf)
     used = acc | ini
     s.t_acc[used] = t

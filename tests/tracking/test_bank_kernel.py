@@ -49,7 +49,9 @@ def test_lkf_predict_kernel_matches_the_reference(model: str) -> None:
     lkf_predict(xr, Pr, dt, s)
     T = np.empty((9, 9))
     for i in range(b):
-        _kernels._lkf_predict(x[i], P[i], dt[i], s.q_rate, model == "white_jerk", s.jerk_psd, T)
+        _kernels._lkf_predict(
+            x[i], P[i], dt[i], s.q_rate, model == "white_jerk", s.jerk_psd, 0.0, T
+        )
     assert_close(x, xr)
     assert_close(P, Pr)
 
@@ -103,7 +105,7 @@ class ReferenceBank(TrackerBank):
         return apply_frame(self, t, meas)
 
 
-def _banks(model: str) -> tuple[TrackerBank, TrackerBank]:
+def _banks(model: str, noise_level_max: float = 1.0) -> tuple[TrackerBank, TrackerBank]:
     sk = default_skeleton()
     rot = pin.exp3(np.array([0.1, -0.4, 0.2]))
     cams = {
@@ -111,20 +113,24 @@ def _banks(model: str) -> tuple[TrackerBank, TrackerBank]:
         "b": FusionCamera(transform=RigidTransform(rot, np.array([0.2, -0.1, 0.05]))),
     }
     gates = GateSettings(reinit_after_s=0.1, warmup_updates=3)
-    process = ProcessSettings(lkf=LkfSettings(model=model))  # type: ignore[arg-type]
+    lkf = LkfSettings(model=model, noise_level_max=noise_level_max)  # type: ignore[arg-type]
+    process = ProcessSettings(lkf=lkf)
     return (
         TrackerBank(sk, cams, process=process, gates=gates),
         ReferenceBank(sk, cams, process=process, gates=gates),
     )
 
 
-@pytest.mark.parametrize("model", ["scaled", "white_jerk"])
-def test_tracker_bank_kernel_matches_the_reference(model: str) -> None:
+@pytest.mark.parametrize(
+    ("model", "noise_level_max"), [("scaled", 1.0), ("white_jerk", 1.0), ("white_jerk", 300.0)]
+)
+def test_tracker_bank_kernel_matches_the_reference(model: str, noise_level_max: float) -> None:
     """Both implementations of a frame's predict-gate-update on the same noisy, jumpy,
     partly occluded and out-of-order frames: identical results and decisions, the same state
-    (to rounding) after every frame, and the estimate the reference extrapolation."""
+    (to rounding; the noise levels included) after every frame, and the estimate the reference
+    extrapolation."""
     rng = np.random.default_rng(6)
-    a, b = _banks(model)
+    a, b = _banks(model, noise_level_max)
     J = default_skeleton().n_joints
     base = rng.normal(0, 0.3, (J, 3))
     vel = rng.normal(0, 0.3, (J, 3))
@@ -166,3 +172,8 @@ def test_tracker_bank_kernel_matches_the_reference(model: str) -> None:
     assert c == b.counters
     assert c.positions_rejected > 0 and c.orientations_rejected > 0 and c.initialisations > 0
     assert c.frames_reordered > 0 and c.frames_replayed > 0
+    level = a._state.level
+    if noise_level_max > 1.0:  # the adaptation moved, within its range
+        assert level.max() > 0.0 and level.max() <= np.log(noise_level_max)
+    else:
+        assert not level.any()

@@ -1135,21 +1135,30 @@ def occlusion_experiment(
     return result
 
 
-def preset_process(preset: str = "default") -> ProcessSettings:
+def preset_process(
+    preset: str = "default", process: dict[str, Any] | None = None
+) -> ProcessSettings:
     """The filters' process models of a settings preset (``default``: the measured Q;
-    ``paper``: the paper's, :data:`hrcsafe.runtime.settings.PRESET_TRACKING`)."""
-    table = tracking_table(preset, {}).get("process", {})
+    ``paper``: the paper's, :data:`hrcsafe.runtime.settings.PRESET_TRACKING`) with the
+    ``[tracking.process]`` keys of ``process`` over them (checked, errors name the key)."""
+    table = tracking_table(preset, {"process": process or {}}).get("process", {})
     return from_table(ProcessSettings, table, "tracking.process")
 
 
 def tracking_experiments(
-    out_dir: Path | None = None, seed: int = 0, quick: bool = False, preset: str = "default"
+    out_dir: Path | None = None,
+    seed: int = 0,
+    quick: bool = False,
+    preset: str = "default",
+    process: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Both experiments with the filters of ``preset``: ``{"validation":
-    validate_tracking(...), "occlusion": ..., "preset": preset}``."""
-    process = preset_process(preset)
+    """Both experiments with the filters of ``preset`` (and the ``[tracking.process]`` keys
+    of ``process`` over them): ``{"validation": validate_tracking(...), "occlusion": ...,
+    "preset": preset, "process": the process settings}``."""
+    settings = preset_process(preset, process)
     return {
-        "validation": validate_tracking(out_dir, seed=seed, quick=quick, process=process),
-        "occlusion": occlusion_experiment(out_dir, seed=seed, quick=quick, process=process),
+        "validation": validate_tracking(out_dir, seed=seed, quick=quick, process=settings),
+        "occlusion": occlusion_experiment(out_dir, seed=seed, quick=quick, process=settings),
         "preset": preset,
+        "process": dataclasses.asdict(settings),
     }

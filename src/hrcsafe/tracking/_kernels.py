@@ -85,7 +85,10 @@ class ProcessParams(NamedTuple):
 
     ``jerk_psd`` [m^2/s^5]: :math:`q_j` of the white-jerk LKF model; ``init_velocity_std``
     [m/s], ``init_acceleration_std`` [m/s^2], ``init_omega_std`` [rad/s], ``init_alpha_std``
-    [rad/s^2]: standard deviations of the rates of a (re-)initialised joint.
+    [rad/s^2]: standard deviations of the rates of a (re-)initialised joint;
+    ``level_max_log``, ``level_rate``, ``level_rise``, ``level_dead_zone``, ``level_nis_cap``:
+    the LKF's noise-level adaptation
+    (:mod:`hrcsafe.tracking.lkf`; ``level_max_log = 0``: off).
     """
 
     jerk_psd: float
@@ -93,6 +96,11 @@ class ProcessParams(NamedTuple):
     init_acceleration_std: float
     init_omega_std: float
     init_alpha_std: float
+    level_max_log: float
+    level_rate: float
+    level_rise: float
+    level_dead_zone: float
+    level_nis_cap: float
 
 
 _GATE = types.NamedUniTuple(float64, len(GateParams._fields), GateParams)
@@ -279,14 +287,33 @@ def _add_white_jerk_noise(P, dt, jerk_psd):
 
 
 @helper
-def _lkf_predict(x, P, dt, q_rate, white_jerk, jerk_psd, T):
-    """LKF prediction of one joint: ``x = F x``, ``P = F P F^T + Q(dt)`` (model ``"scaled"``
-    or, with ``white_jerk``, ``"white_jerk"``)."""
-    _lkf_transition(x, P, dt, T)
+def _lkf_add_noise(P, dt, q_rate, white_jerk, jerk_psd, m):
+    """``P += m Q(dt)`` (model ``"scaled"`` or, with ``white_jerk``, ``"white_jerk"``)."""
     if white_jerk:
-        _add_white_jerk_noise(P, dt, jerk_psd)
+        _add_white_jerk_noise(P, dt, jerk_psd * m)
     else:
-        _add_scaled_noise(P, dt, q_rate, LKF_DIM)
+        _add_scaled_noise(P, dt * m, q_rate, LKF_DIM)
+
+
+@helper
+def _lkf_predict(x, P, dt, q_rate, white_jerk, jerk_psd, level, T):
+    """LKF prediction of one joint: ``x = F x``, ``P = F P F^T + e^{level} Q(dt)`` (``level``
+    the joint's log noise level, 0 without adaptation)."""
+    _lkf_transition(x, P, dt, T)
+    _lkf_add_noise(P, dt, q_rate, white_jerk, jerk_psd, math.exp(level))
+
+
+@helper
+def _noise_level_step(level, d2, max_log, rate, rise, dead_zone, cap):
+    r"""The log noise level after a gated position innovation of squared Mahalanobis distance
+    ``d2`` (:mod:`hrcsafe.tracking.lkf`, noise-level adaptation): above the dead zone
+    :math:`d_z^2` it rises by :math:`\kappa_r(\min(d^2, c)/d_z^2 - 1)`, else it moves by
+    :math:`\kappa(d^2/3 - 1)`; clipped to :math:`[0, \ell_{max}]`."""
+    if d2 > dead_zone:
+        nxt = level + rise * (min(d2, cap) / dead_zone - 1.0)
+    else:
+        nxt = level + rate * (d2 / POSITION_DIM - 1.0)
+    return min(max(nxt, 0.0), max_log)
 
 
 @helper
@@ -609,7 +636,7 @@ def _count_pair(counts, pair, ini, acc, gv, ga, gm, rej):
         _F2, _F3, _F2, _F3, _F1, _F2, _F2, _F1,
         _R2, _R2, _RB1, float64,
         _R2, _R2, _R1, _R1, boolean, _GATE, _PROCESS,
-        _I2,
+        _I2, _F1,
     )
 )  # fmt: skip
 def apply_frame(
@@ -633,13 +660,16 @@ def apply_frame(
     gate,
     process,
     counts,
+    level,
 ):
     """``TrackerBank._apply``: predict, gate and update the joints valid in one base-frame
     measurement (positions ``z_p`` (J, 3), quaternions ``z_q`` (J, 4), ``valid`` (J,)) at
     stamp ``t``, in place, with the camera's covariances ``Rp``, ``Rq``, the process noise
     rates ``lkf_q_rate`` (9,), ``ekf_q_rate`` (10,) (the LKF's model ``"white_jerk"`` when
     ``white_jerk``) and the settings ``gate``, ``process``; ``counts[row, pair]`` (rows
-    ``R_*``, pair 0 position, 1 orientation) receives the per-frame tallies."""
+    ``R_*``, pair 0 position, 1 orientation) receives the per-frame tallies; ``level`` (J,)
+    holds each joint's LKF log noise level (updated after each gated position innovation when
+    ``process.level_max_log > 0``; 0 at a (re-)initialisation)."""
     nj = valid.shape[0]
     for r in range(N_COUNT_ROWS):
         counts[r, 0] = 0
@@ -682,7 +712,7 @@ def apply_frame(
         gated1 = vis and not ini1
         dt0 = t - t_f[b] if gated0 else 0.0
         dt1 = t - t_f[b] if gated1 else 0.0
-        _lkf_predict(lx[b], lP[b], dt0, lkf_q_rate, white_jerk, process.jerk_psd, T9)
+        _lkf_predict(lx[b], lP[b], dt0, lkf_q_rate, white_jerk, process.jerk_psd, level[b], T9)
         _ekf_predict(ex[b], eP[b], dt1, ekf_q_rate, dq, E, Rb, Fq, T10)
         if not vis:
             # occluded: predicted over dt = 0 (the quaternion renormalised), nothing else
@@ -708,7 +738,22 @@ def apply_frame(
             warm1, _rotation_angle(rq), gate.allowance_orientation,
             gate.max_angular_velocity, gate.max_angular_acceleration, tau1,
         )  # fmt: skip
-        gm0 = _chi2_gate(gated0, _mahalanobis_sq(rp, Si3, POSITION_DIM), gate.chi2_threshold)
+        d2p = _mahalanobis_sq(rp, Si3, POSITION_DIM)
+        if gated0 and process.level_max_log > 0.0:
+            # noise-level adaptation; a level that rises with this innovation gives the
+            # prediction its extra noise now, and the gate and the update judge the
+            # measurement with it (a filter too stiff for a quick move sees it first)
+            lv = _noise_level_step(
+                level[b], d2p, process.level_max_log, process.level_rate,
+                process.level_rise, process.level_dead_zone, process.level_nis_cap,
+            )  # fmt: skip
+            if lv > level[b]:
+                extra = math.exp(lv) - math.exp(level[b])
+                _lkf_add_noise(lP[b], dt0, lkf_q_rate, white_jerk, process.jerk_psd, extra)
+                _innovation_cov_inverse(lP[b], Rp, S3, Si3, W3, POSITION_DIM)
+                d2p = _mahalanobis_sq(rp, Si3, POSITION_DIM)
+            level[b] = lv
+        gm0 = _chi2_gate(gated0, d2p, gate.chi2_threshold)
         gm1 = _chi2_gate(gated1, _mahalanobis_sq(rq, Si4, QUATERNION_DIM), gate.chi2_threshold)
         rej0 = gv0 or ga0 or gm0
         rej1 = gv1 or ga1 or gm1
@@ -724,6 +769,7 @@ def apply_frame(
             _lkf_initialise(
                 lx[b], lP[b], z_p[b], Rp, process.init_velocity_std, process.init_acceleration_std
             )
+            level[b] = 0.0
         if ini1:
             _ekf_initialise(
                 ex[b], eP[b], z_q[b], Rq, process.init_omega_std, process.init_alpha_std

@@ -107,6 +107,7 @@ class _State:
             "t_acc": 2 * n,
             "n_acc": 2 * n,
             "scalars": 1,
+            "level": n,
         }
         self.buf = np.empty(sum(sizes.values()))
         views: dict[str, FloatArray] = {}
@@ -129,6 +130,8 @@ class _State:
         self.n_acc = views["n_acc"].reshape(2, n)
         #: [0]: stamp [s] of the newest frame with a valid joint (-inf: none)
         self.scalars = views["scalars"]
+        #: each joint's LKF log noise level (0: its Q as set; lkf noise-level adaptation)
+        self.level = views["level"]
         self.reset()
 
     def reset(self) -> None:
@@ -141,6 +144,7 @@ class _State:
         self.t_acc[...] = -np.inf
         self.n_acc[...] = 0.0
         self.scalars[...] = -np.inf
+        self.level[...] = 0.0
 
 
 class TrackerBank:
@@ -598,6 +602,11 @@ class TrackerBank:
                 init_acceleration_std=float(ps.lkf.init_acceleration_std),
                 init_omega_std=float(ps.ekf.init_omega_std),
                 init_alpha_std=float(ps.ekf.init_alpha_std),
+                level_max_log=float(np.log(ps.lkf.noise_level_max)),
+                level_rate=float(ps.lkf.noise_level_rate),
+                level_rise=float(ps.lkf.noise_level_rise),
+                level_dead_zone=float(lkf.NOISE_LEVEL_DEAD_ZONE),
+                level_nis_cap=float(lkf.NOISE_LEVEL_NIS_CAP),
             )
             self._white_jerk = ps.lkf.model == "white_jerk"
             self._lkf_q_rate = ps.lkf.q_rate
@@ -638,5 +647,6 @@ class TrackerBank:
             gate[meas.camera],
             process,
             counts,
+            s.level,
         )
         return counts.tolist()

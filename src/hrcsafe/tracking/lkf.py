@@ -61,6 +61,36 @@ asynchronously, so the filter needs :math:`Q(\\Delta t)` for any :math:`\\Delta 
     the paper tuned.  It is therefore not the default; it is the model to use when the motion
     really is a white-jerk process (simulation, the NEES consistency test).
 
+Noise-level adaptation
+----------------------
+One :math:`Q` cannot suit a person standing, moving an arm slowly and reaching quickly: a
+stiff filter smooths the slow moves and lags the quick ones, an agile one follows the quick
+moves and passes the cameras' noise on in the slow ones (``docs/tracking.md``, "Choosing Q").
+With ``noise_level_max`` above 1 each joint's filter scales its process noise by
+:math:`e^{\\ell}`, :math:`P^- = F P F^T + e^{\\ell} Q(\\Delta t)`, with a log noise level
+:math:`\\ell \\in [0, \\ln m_{max}]` matched to its own innovations (the continuous noise-level
+adjustment of Bar-Shalom, Li and Kirubarajan, *Estimation with Applications to Tracking and
+Navigation*, Sec. 11.7): after each gated position measurement, of innovation squared
+Mahalanobis distance :math:`d^2 = r^T S^{-1} r` (3 on average for a filter whose :math:`Q`
+fits the motion),
+
+.. math::
+
+    \\ell \\leftarrow \\mathrm{clip}\\Bigl(\\ell + \\begin{cases}
+        \\kappa_r\\,(\\min(d^2, c)/d_z^2 - 1) & d^2 > d_z^2 \\\\
+        \\kappa\\,(d^2/3 - 1) & \\text{else}
+    \\end{cases},\\; 0,\\; \\ln m_{max}\\Bigr)
+
+(``noise_level_rise`` :math:`\\kappa_r`, ``noise_level_rate`` :math:`\\kappa`, the dead zone
+:data:`NOISE_LEVEL_DEAD_ZONE` :math:`d_z^2`, the chi-square 95 % point of 3 degrees of freedom,
+and :data:`NOISE_LEVEL_NIS_CAP` :math:`c`, which bounds what one outlier can do).  An
+innovation beyond what the model expects (a quick move) raises the level at once, and the
+prediction gets the extra noise :math:`(e^{\\ell'} - e^{\\ell}) Q(\\Delta t)` before the gates
+and the update judge that very measurement (a filter too stiff for a move sees it first;
+rejected measurements count too); smaller ones track the level down slowly (the noise of a
+joint at rest).  A (re-)initialised joint starts at level 0.  The level is part of the
+bank's state (re-ordering replays it).  Measured in ``docs/tracking.md`` ("Choosing Q").
+
 Measurement update and (re-)initialisation
 ------------------------------------------
 Joseph form, :math:`P^+ = \\tfrac12 (A + A^T)`, :math:`A = (I - KH) P^- (I - KH)^T + K R K^T` with
@@ -91,6 +121,12 @@ FloatArray = NDArray[np.float64]
 STATE_DIM = 9
 #: Number of measured components per joint (position).
 MEAS_DIM = 3
+#: Largest squared Mahalanobis distance of a position innovation the noise-level adaptation
+#: takes (a larger one, an outlier, counts as this much).
+NOISE_LEVEL_NIS_CAP = 30.0
+#: The adaptation's dead zone: squared Mahalanobis distances up to the chi-square 95 % point of
+#: 3 degrees of freedom track the level, larger ones raise it at once.
+NOISE_LEVEL_DEAD_ZONE = 7.814727903251178
 #: The paper's update period [s] for which its Q was tuned (Table 1, Section 7.1.1).
 PAPER_DT = 0.04
 #: The paper's LKF measurement noise variances R = diag(...) [m^2] (Section 7.1.1).
@@ -121,6 +157,15 @@ class LkfSettings(Settings):
     init_velocity_std, init_acceleration_std : float
         Standard deviations [m/s], [m/s^2] of the velocity and acceleration of a joint that is
         (re-)initialised from a single measurement (its velocity and acceleration are set to 0).
+    noise_level_max : float
+        Largest factor :math:`m_{max}` the noise-level adaptation may scale Q by (module
+        docstring); 1: no adaptation (the paper's filter).
+    noise_level_rate : float
+        :math:`\\kappa`: change of the log noise level per measurement per unit of relative
+        innovation excess inside the dead zone [-].
+    noise_level_rise : float
+        :math:`\\kappa_r`: its rise per measurement per unit of relative excess beyond the
+        dead zone [-].
     """
 
     section = "tracking.process.lkf"
@@ -135,6 +180,9 @@ class LkfSettings(Settings):
     )
     init_velocity_std: float = number(1.0, lo=0.0, hi=100.0, lo_open=True, unit="m/s")
     init_acceleration_std: float = number(5.0, lo=0.0, hi=1e3, lo_open=True, unit="m/s^2")
+    noise_level_max: float = number(1.0, lo=1.0, hi=1e6)
+    noise_level_rate: float = number(0.3, lo=0.0, hi=10.0, lo_open=True)
+    noise_level_rise: float = number(2.0, lo=0.0, hi=10.0, lo_open=True)
 
     @property
     def q_rate(self) -> FloatArray:
