@@ -433,6 +433,7 @@ def _publish_skeleton(args: argparse.Namespace) -> int:
         connect=args.connect or (),
         listen=args.listen or (),
         topic_prefix=args.topic_prefix,
+        domain_id=args.domain_id,
         epoch=args.epoch,
         read_epoch=read_epoch if args.wait_epoch else None,
         ready=ready,
@@ -1031,6 +1032,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", help="a Zenoh endpoint to connect to")
     p.add_argument("--listen", action="append", help="a Zenoh endpoint to listen on")
     p.add_argument("--topic-prefix", default="hrcsafe/skeleton", help="topics <prefix>/<camera>")
+    p.add_argument(
+        "--domain-id",
+        type=_int_in(0, 232),
+        default=0,
+        help="the ROS 2 domain of the topics' key expressions (rmw_zenoh; default 0)",
+    )
     p.add_argument(
         "--epoch",
         type=_float_in(0.0, 1e11),

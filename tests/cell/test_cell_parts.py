@@ -311,3 +311,11 @@ def test_the_runtime_stops_when_asked() -> None:
     rt = SafetyRuntime(Arm(), Perception(), Cycle(), None, Schedule(0.002, 1, 1, 1))  # type: ignore[arg-type]
     stats = rt.run(SimulatedClock(0.002), 10.0, should_stop=should_stop)
     assert stats.steps == 10 and stats.filter_cycles == 10
+
+
+def test_the_publishers_of_a_live_run_speak_its_ros_domain() -> None:
+    from hrcsafe.cell.processes import publisher_command
+
+    cmd = publisher_command("handover", ["main"], "tcp/127.0.0.1:7450", 7)
+    assert cmd[cmd.index("--domain-id") + 1] == "7"
+    assert cmd[cmd.index("--camera") + 1] == "main"

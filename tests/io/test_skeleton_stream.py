@@ -650,6 +650,27 @@ def test_the_queue_is_bounded_and_drops_the_oldest(endpoint: str) -> None:
         assert [f.body for f in source.poll(10.0)] == [4]
 
 
+def test_a_source_hears_its_own_ros_domain_only(endpoint: str) -> None:
+    """The domain id is part of every key expression: a domain-7 source gets a domain-7
+    publisher's frames and never a domain-0 one's on the same topic."""
+    clock = ManualClock()
+    cfg = zenoh_config(connect=[endpoint])
+    with (
+        ZenohSkeletonSource(
+            {"cam0": "/c0"}, NAMES, zenoh_config(listen=[endpoint]), clock, domain_id=7
+        ) as source,
+        SkeletonPublisher("/c0", "cam0", NAMES, cfg, domain_id=7) as same,
+        SkeletonPublisher("/c0", "cam0", NAMES, cfg, domain_id=0) as other,
+    ):
+        assert wait_for(lambda: same.matched)
+        other.publish(make_frame(body=1), T0_NS)
+        same.publish(make_frame(body=2), T0_NS)
+        assert wait_for(lambda: source.stats["cam0"].received >= 1)
+        time.sleep(0.2)  # time for a stray domain-0 sample to arrive, if it could
+        assert source.stats["cam0"].received == 1
+        assert [f.body for f in source.poll(1.0)] == [2]
+
+
 def test_a_failing_clock_never_raises_out_of_the_callback(endpoint: str) -> None:
     class BrokenClock:
         def __init__(self) -> None:

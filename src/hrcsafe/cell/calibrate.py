@@ -409,6 +409,7 @@ def run_calibrate(
             zcfg,
             sensor_clock,
             clock_offset_s=0.0,
+            domain_id=config.transport.domain_id,
         )
         stack.callback(source.close)
         procs = stack.enter_context(start_publishers(config, scenario_source))

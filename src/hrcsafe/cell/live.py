@@ -352,6 +352,7 @@ def run_live(
             zcfg,
             sensor_clock,
             clock_offset_s=0.0,
+            domain_id=config.transport.domain_id,
         )
         stack.callback(source.close)
         procs = stack.enter_context(start_publishers(config, config.scenario_path()))

@@ -40,9 +40,12 @@ class SensorClock:
         return time.time() - self.epoch
 
 
-def publisher_command(source: str, cameras: Sequence[str], endpoint: str) -> list[str]:
+def publisher_command(
+    source: str, cameras: Sequence[str], endpoint: str, domain_id: int = 0
+) -> list[str]:
     """The command line of a ``hrcsafe publish-skeleton`` process."""
     cmd = [sys.executable, "-m", "hrcsafe", "publish-skeleton", source, "--connect", endpoint]
+    cmd += ["--domain-id", str(int(domain_id))]
     for cid in cameras:
         cmd += ["--camera", cid]
     cmd += ["--wait-epoch", "--quiet"]
@@ -60,7 +63,9 @@ def start_publishers(
         for pub in config.publishers:
             if not endpoint:
                 raise ConfigError("transport.listen", [], "an endpoint the publishers connect to")
-            cmd = publisher_command(pub.source or scenario_source, pub.cameras, endpoint)
+            cmd = publisher_command(
+                pub.source or scenario_source, pub.cameras, endpoint, config.transport.domain_id
+            )
             proc = subprocess.Popen(
                 cmd,
                 stdin=subprocess.PIPE,

@@ -202,13 +202,15 @@ def run_publisher(
     connect: Sequence[str] = (),
     listen: Sequence[str] = (),
     topic_prefix: str = DEFAULT_TOPIC_PREFIX,
+    domain_id: int = 0,
     epoch: float | None = None,
     read_epoch: Callable[[], float] | None = None,
     ready: Callable[[], None] = lambda: None,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> PublishStats:
     """``hrcsafe publish-skeleton``: play ``source`` as the cameras ``cameras`` (default: all
-    the scenario's) over Zenoh, each on ``<topic_prefix>/<camera id>``.
+    the scenario's) over Zenoh, each on ``<topic_prefix>/<camera id>`` in ROS 2 domain
+    ``domain_id``.
 
     The frames are computed first; then ``ready()`` is called and the cameras' time 0 is
     ``epoch`` (system time [s]), or what ``read_epoch()`` returns (the live runtime sends it),
@@ -225,7 +227,7 @@ def run_publisher(
     try:
         for cid in ids:
             pubs[cid] = SkeletonPublisher(
-                camera_topic(cid, topic_prefix), cid, sk.joint_names, config
+                camera_topic(cid, topic_prefix), cid, sk.joint_names, config, domain_id=domain_id
             )
         ready()
         t0 = epoch if epoch is not None else (read_epoch() if read_epoch else time.time())

@@ -40,8 +40,11 @@ from hrcsafe.tracking.frames import SkeletonFrame
 
 FloatArray = NDArray[np.float64]
 
-#: Records the queue holds (at 500 Hz: 4 s of cycles) before new ones are dropped.
-QUEUE_RECORDS = 2000
+#: Records the queue holds before new ones are dropped: at 500 Hz a cycle and an estimator
+#: update each, 10 s of backlog (a few kB each: tens of MB at most).  A writer that falls
+#: behind for less than that (a loaded machine: the runtime at a real-time priority, the writer
+#: niced) catches up, at the latest when the log is closed.
+QUEUE_RECORDS = 10000
 #: The writer process's niceness increment (lower CPU priority than the runtime's).
 WRITER_NICENESS = 10
 #: How long [s] :meth:`McapLogProcess.close` waits for the writer to finish the file.
