@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from hrcsafe.errors import GeometryError
 from hrcsafe.geometry.transforms import (
@@ -187,3 +189,15 @@ def test_rigid_transform_validation_and_immutability() -> None:
     np.testing.assert_allclose(T.matrix(), np.eye(4), rtol=0, atol=0)
     with pytest.raises(ValueError, match="read-only"):
         T.translation[0] = 1.0
+
+
+@given(
+    roll=st.floats(-3.1, 3.1),
+    pitch=st.floats(-1.5, 1.5),
+    yaw=st.floats(-3.1, 3.1),
+)
+def test_rpy_is_the_inverse_of_from_rpy_xyz(roll: float, pitch: float, yaw: float) -> None:
+    tf = RigidTransform.from_rpy_xyz([roll, pitch, yaw], [0.1, -0.2, 0.3])
+    np.testing.assert_allclose(tf.rpy, (roll, pitch, yaw), rtol=0, atol=1e-9)
+    again = RigidTransform.from_rpy_xyz(tf.rpy, tf.translation)
+    np.testing.assert_allclose(again.rotation, tf.rotation, rtol=0, atol=1e-12)

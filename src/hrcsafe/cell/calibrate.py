@@ -435,14 +435,6 @@ def run_calibrate(
     return result
 
 
-def _rpy_deg(R: NDArray[np.float64]) -> list[float]:
-    """Roll, pitch, yaw [deg] of ``R = Rz(y) Ry(p) Rx(r)`` (``RigidTransform.from_rpy_xyz``)."""
-    roll = math.atan2(R[2, 1], R[2, 2])
-    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return [math.degrees(a) for a in (roll, pitch, yaw)]
-
-
 def calibration_summary(result: CellCalibration, path: str, skeleton: Skeleton) -> dict[str, Any]:
     """``hrcsafe calibrate --json``: the file, the frames, each camera's pose in the robot
     base frame (translation [m], roll-pitch-yaw [deg]), the secondary cameras' eq. 18
@@ -452,7 +444,7 @@ def calibration_summary(result: CellCalibration, path: str, skeleton: Skeleton) 
     cameras = {
         cid: {
             "translation_m": [float(x) for x in cam.transform.translation],
-            "rpy_deg": _rpy_deg(cam.transform.rotation),
+            "rpy_deg": [math.degrees(a) for a in cam.transform.rpy],
             "position_var": list(cam.position_var),
             "quaternion_var": list(cam.quaternion_var),
         }

@@ -12,6 +12,7 @@ Conventions
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -228,6 +229,17 @@ class RigidTransform:
         Ry = np.array([[cp, 0, sp], [0, 1.0, 0], [-sp, 0, cp]])
         Rx = np.array([[1.0, 0, 0], [0, cr, -sr], [0, sr, cr]])
         return RigidTransform(Rz @ Ry @ Rx, np.asarray(xyz, dtype=float))
+
+    @property
+    def rpy(self) -> tuple[float, float, float]:
+        """Roll, pitch, yaw [rad] of the rotation, ``R = Rz(y) Ry(p) Rx(r)`` (the inverse of
+        :meth:`from_rpy_xyz`; pitch in [-pi/2, pi/2])."""
+        R = self.rotation
+        return (
+            math.atan2(float(R[2, 1]), float(R[2, 2])),
+            -math.asin(max(-1.0, min(1.0, float(R[2, 0])))),
+            math.atan2(float(R[1, 0]), float(R[0, 0])),
+        )
 
     def matrix(self) -> FloatArray:
         """Homogeneous ``(4, 4)`` matrix."""

@@ -71,15 +71,9 @@ _PLACEHOLDER = re.compile(r"@@([A-Z][A-Z0-9_]*)@@")
 def _plain(obj: Any) -> Any:
     """``obj`` as JSON-able plain data (dataclasses, arrays and transforms unpacked)."""
     if isinstance(obj, RigidTransform):
-        R = np.asarray(obj.rotation, dtype=float)
-        rpy = (
-            math.atan2(R[2, 1], R[2, 2]),
-            -math.asin(max(-1.0, min(1.0, float(R[2, 0])))),
-            math.atan2(R[1, 0], R[0, 0]),
-        )
         return {
             "xyz": [float(v) for v in obj.translation],
-            "rpy_deg": [round(math.degrees(a), 6) + 0.0 for a in rpy],
+            "rpy_deg": [round(math.degrees(a), 6) + 0.0 for a in obj.rpy],
         }
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
