@@ -47,7 +47,7 @@ from hrcsafe.cell.live import live_scenario
 from hrcsafe.cell.processes import (
     EPOCH_LEAD_S,
     PUBLISHER_READY_S,
-    SensorClock,
+    open_stream,
     start_epoch,
     start_publishers,
     wait_ready,
@@ -379,7 +379,6 @@ def run_calibrate(
         A bad ``standing_s``, no marker poses on a cell that is not a loop-back, a stream that
         cannot be opened.
     """
-    from hrcsafe.io.zenoh_stream import ZenohSkeletonSource, zenoh_config
 
     cal = config.calibration
     # a --standing-s checked as the configuration's key is
@@ -401,16 +400,7 @@ def run_calibrate(
             folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="hrcsafe-")))
             scenario_source = str(folder / "standing.toml")
             Path(scenario_source).write_text(played.to_toml(), encoding="utf-8")
-        zcfg = zenoh_config(listen=config.transport.listen, connect=config.transport.connect)
-        sensor_clock = SensorClock()
-        source = ZenohSkeletonSource(
-            {c.id: config.topic(c) for c in config.cameras},
-            skeleton.joint_names,
-            zcfg,
-            sensor_clock,
-            clock_offset_s=0.0,
-            domain_id=config.transport.domain_id,
-        )
+        source, sensor_clock = open_stream(config, skeleton)
         stack.callback(source.close)
         procs = stack.enter_context(start_publishers(config, scenario_source))
         if procs:

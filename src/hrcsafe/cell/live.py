@@ -46,7 +46,7 @@ from hrcsafe.cell.config import MAX_LIVE_S, LiveConfig
 from hrcsafe.cell.processes import (
     EPOCH_LEAD_S,
     PUBLISHER_READY_S,
-    SensorClock,
+    open_stream,
     start_epoch,
     start_publishers,
     wait_ready,
@@ -298,7 +298,6 @@ def run_live(
         faults with it: a publisher killed).
     """
     from hrcsafe.io.ursim import start_ursim
-    from hrcsafe.io.zenoh_stream import ZenohSkeletonSource, zenoh_config
 
     duration = config.duration_s if duration_s is None else float(duration_s)
     if not 0.0 <= duration <= MAX_LIVE_S:
@@ -344,16 +343,7 @@ def run_live(
         "optimizer_period_s": cset.period,
     }
     with ExitStack() as stack:
-        zcfg = zenoh_config(listen=config.transport.listen, connect=config.transport.connect)
-        sensor_clock = SensorClock()
-        source = ZenohSkeletonSource(
-            [config.topic(c) for c in config.cameras],
-            skeleton.joint_names,
-            zcfg,
-            sensor_clock,
-            clock_offset_s=0.0,
-            domain_id=config.transport.domain_id,
-        )
+        source, sensor_clock = open_stream(config, skeleton)
         stack.callback(source.close)
         procs = stack.enter_context(start_publishers(config, config.scenario_path()))
         wait_ready(procs, PUBLISHER_READY_S)

@@ -18,16 +18,39 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
 from hrcsafe.cell.config import LiveConfig
 from hrcsafe.cell.realtime import CHILD_NICENESS
 from hrcsafe.errors import ConfigError, HrcsafeError
+from hrcsafe.human.skeleton import Skeleton
+
+if TYPE_CHECKING:  # the live extra's transport, imported when a stream is opened
+    from hrcsafe.io.zenoh_stream import ZenohSkeletonSource
 
 #: How long [s] the runtime waits for its publisher processes to be ready (they import the
 #: package and compute their frames first).
 PUBLISHER_READY_S = 120.0
 #: Time [s] between the publishers being ready and their cameras' time 0.
 EPOCH_LEAD_S = 0.5
+
+
+def open_stream(config: LiveConfig, skeleton: Skeleton) -> tuple[ZenohSkeletonSource, SensorClock]:
+    """The configuration's skeleton stream: one subscription per ``[[cameras]]`` entry (its
+    topic, the ``[transport]`` endpoints and ROS 2 domain), on a :class:`SensorClock` whose
+    epoch the caller sets (and ``source.clock_offset_s``, the stamps' system time of 0)."""
+    from hrcsafe.io.zenoh_stream import ZenohSkeletonSource, zenoh_config
+
+    clock = SensorClock()
+    source = ZenohSkeletonSource(
+        {c.id: config.topic(c) for c in config.cameras},
+        skeleton.joint_names,
+        zenoh_config(listen=config.transport.listen, connect=config.transport.connect),
+        clock,
+        clock_offset_s=0.0,
+        domain_id=config.transport.domain_id,
+    )
+    return source, clock
 
 
 class SensorClock:
