@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import types
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -118,15 +117,8 @@ class _NeverControl:
 
 
 @pytest.fixture
-def receive_only(monkeypatch: pytest.MonkeyPatch) -> type[_Receive]:
-    pkg = types.ModuleType("shadowur")
-    recv = types.ModuleType("shadowur.rtde_receive")
-    ctrl = types.ModuleType("shadowur.rtde_control")
-    recv.RTDEReceiveInterface = _Receive  # type: ignore[attr-defined]
-    ctrl.RTDEControlInterface = _NeverControl  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "shadowur", pkg)
-    monkeypatch.setitem(sys.modules, "shadowur.rtde_receive", recv)
-    monkeypatch.setitem(sys.modules, "shadowur.rtde_control", ctrl)
+def receive_only(install_rtde: Callable[[str, type, type], None]) -> type[_Receive]:
+    install_rtde("shadowur", _NeverControl, _Receive)
     _Receive.calls = []
     _Receive.state = {"q": [0.1] * 6, "qd": [0.0] * 6, "connected": True}
     return _Receive

@@ -8,7 +8,7 @@ import json
 import socket
 import sys
 import threading
-import types
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -161,7 +161,7 @@ class _Recorder:
     calls: ClassVar[list[str]] = []
 
 
-def _recording_rtde(monkeypatch: pytest.MonkeyPatch) -> None:
+def _recording_rtde(install_rtde: Callable[[str, type, type], None]) -> None:
     class Control:
         def __init__(self, host: str) -> None:
             _Recorder.calls.append("control")
@@ -187,19 +187,12 @@ def _recording_rtde(monkeypatch: pytest.MonkeyPatch) -> None:
         def getActualQd(self) -> list[float]:
             return [0.0] * 6
 
-    pkg = types.ModuleType("recordur")
-    ctrl = types.ModuleType("recordur.rtde_control")
-    recv = types.ModuleType("recordur.rtde_receive")
-    ctrl.RTDEControlInterface = Control  # type: ignore[attr-defined]
-    recv.RTDEReceiveInterface = Receive  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "recordur", pkg)
-    monkeypatch.setitem(sys.modules, "recordur.rtde_control", ctrl)
-    monkeypatch.setitem(sys.modules, "recordur.rtde_receive", recv)
+    install_rtde("recordur", Control, Receive)
     _Recorder.calls = []
 
 
-def test_shadow_mode_never_sends_a_command(monkeypatch: pytest.MonkeyPatch) -> None:
-    _recording_rtde(monkeypatch)
+def test_shadow_mode_never_sends_a_command(install_rtde: Callable[[str, type, type], None]) -> None:
+    _recording_rtde(install_rtde)
     s = run_live(_config(backend="ur"), duration_s=3.0, shadow=True, rtde_module="recordur")
     assert _Recorder.calls == ["receive"]  # no control interface, no call on it
     assert s["shadow"] is True and s["shadow_commands_not_sent"] > 0

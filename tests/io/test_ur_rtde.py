@@ -8,8 +8,7 @@ method ``name`` when set (ur_rtde's methods return ``True``, ``False`` when refu
 from __future__ import annotations
 
 import math
-import sys
-import types
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,7 +52,7 @@ class FakeRTDE:
 
 
 @pytest.fixture
-def fake(monkeypatch: pytest.MonkeyPatch) -> FakeRTDE:
+def fake(install_rtde: Callable[[str, type, type], None]) -> FakeRTDE:
     f = FakeRTDE()
     f.reset()
 
@@ -92,14 +91,7 @@ def fake(monkeypatch: pytest.MonkeyPatch) -> FakeRTDE:
             f.call("getActualQd")
             return f.state["qd"]
 
-    pkg = types.ModuleType("fakeur")
-    ctrl = types.ModuleType("fakeur.rtde_control")
-    recv = types.ModuleType("fakeur.rtde_receive")
-    ctrl.RTDEControlInterface = Control  # type: ignore[attr-defined]
-    recv.RTDEReceiveInterface = Receive  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "fakeur", pkg)
-    monkeypatch.setitem(sys.modules, "fakeur.rtde_control", ctrl)
-    monkeypatch.setitem(sys.modules, "fakeur.rtde_receive", recv)
+    install_rtde("fakeur", Control, Receive)
     return f
 
 
