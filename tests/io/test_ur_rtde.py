@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import hrcsafe.io.ur_rtde as ur_rtde_module
 from hrcsafe.errors import ConfigError, HrcsafeError, RobotConnectionError
 from hrcsafe.io.ur_rtde import URRTDERobot, URSettings
 
@@ -227,20 +228,45 @@ def test_the_watchdog_is_armed_at_construction(fake: FakeRTDE) -> None:
     assert "speedJ" not in names
 
 
-def test_the_watchdog_is_kicked_on_every_state_poll_and_every_command(fake: FakeRTDE) -> None:
-    robot = _robot()
+class _Clock:
+    """``time`` for the adapter: ``perf_counter`` returns ``t`` [s], moved by the test."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def perf_counter(self) -> float:
+        return self.t
+
+
+def test_the_watchdog_gets_an_input_within_a_quarter_of_its_time(
+    fake: FakeRTDE, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    clock = _Clock()
+    monkeypatch.setattr(ur_rtde_module, "time", clock)
+    robot = _robot(watchdog_time=0.02)
     fake.calls.clear()
-    for k in range(5):
+    # a loop that commands at every period: every speedJ is an input, no kicks besides, and
+    # the command reads the state without kicking either
+    for k in range(20):
+        clock.t += 0.002
         robot.state()
-        assert fake.names()[-1] == "kickWatchdog"
         robot.command(np.full(6, 0.1 * k))
-        # between two speedJ calls: a state read and a kick
-        names = fake.names()
-        prev = [i for i, n in enumerate(names) if n == "speedJ"]
-        since = names[prev[-2] + 1 : prev[-1]] if len(prev) > 1 else names[: prev[-1]]
-        assert "kickWatchdog" in since and "getActualQd" in since
-    assert len(fake.of("speedJ")) == 5
-    assert len(fake.of("kickWatchdog")) == 10
+        assert fake.names()[-2:] == ["getActualQd", "speedJ"]
+    assert len(fake.of("speedJ")) == 20 and not fake.of("kickWatchdog")
+    # a loop that polls without commanding (after a stop, itself an input): a kick as soon as
+    # the last input is a quarter of the watchdog time old
+    robot.stop()
+    inputs = [clock.t]
+    for _ in range(60):
+        clock.t += 0.001
+        n = len(fake.calls)
+        robot.state()
+        if "kickWatchdog" in fake.names()[n:]:
+            inputs.append(clock.t)
+    gaps = np.diff(inputs)
+    assert len(inputs) >= 11
+    assert gaps.max() <= 0.25 * 0.02 + 0.001 + 1e-12
+    assert gaps.min() >= 0.25 * 0.02 - 1e-12  # no kick while the last input is recent
 
 
 def test_a_refused_watchdog_stops_and_raises(fake: FakeRTDE) -> None:
@@ -262,7 +288,7 @@ def test_a_failing_watchdog_at_construction_stops_and_raises(fake: FakeRTDE) -> 
 # ----------------------------------------------------------------------------- 3. exceptions
 
 
-@pytest.mark.parametrize("method", ["isConnected", "getActualQ", "getActualQd", "kickWatchdog"])
+@pytest.mark.parametrize("method", ["isConnected", "getActualQ", "getActualQd"])
 @pytest.mark.parametrize("call", ["state", "command"])
 def test_an_exception_in_a_state_poll_stops_the_arm(fake: FakeRTDE, method: str, call: str) -> None:
     robot = _robot()
@@ -279,6 +305,28 @@ def test_an_exception_in_a_state_poll_stops_the_arm(fake: FakeRTDE, method: str,
     assert _stopped_after_failure(fake, n)
 
 
+@pytest.mark.parametrize("failure", ["raises", "refuses"])
+def test_a_failing_kick_in_a_state_poll_stops_the_arm(
+    fake: FakeRTDE, monkeypatch: pytest.MonkeyPatch, failure: str
+) -> None:
+    clock = _Clock()
+    monkeypatch.setattr(ur_rtde_module, "time", clock)
+    robot = _robot(watchdog_time=0.02)
+    clock.t += 0.006  # the kick is due (the last input 6 ms old)
+    boom = RuntimeError("kickWatchdog broke")
+    if failure == "raises":
+        fake.raises["kickWatchdog"] = boom
+    else:
+        fake.returns["kickWatchdog"] = False
+    n = len(fake.calls)
+    with pytest.raises(RobotConnectionError, match="kickWatchdog") as info:
+        robot.state()
+    if failure == "raises":
+        assert info.value.__cause__ is boom
+    assert fake.calls[-1] == ("speedStop", 10.0)
+    assert _stopped_after_failure(fake, n)
+
+
 def test_an_exception_in_speedj_stops_the_arm(fake: FakeRTDE) -> None:
     robot = _robot()
     boom = ValueError("The value is not within [0;40]")
@@ -289,11 +337,10 @@ def test_an_exception_in_speedj_stops_the_arm(fake: FakeRTDE) -> None:
     assert fake.names()[-2:] == ["speedJ", "speedStop"]
 
 
-@pytest.mark.parametrize("method", ["speedJ", "kickWatchdog"])
-def test_a_refused_command_stops_the_arm(fake: FakeRTDE, method: str) -> None:
+def test_a_refused_command_stops_the_arm(fake: FakeRTDE) -> None:
     robot = _robot()
-    fake.returns[method] = False
-    with pytest.raises(RobotConnectionError, match=f"{method} was refused"):
+    fake.returns["speedJ"] = False
+    with pytest.raises(RobotConnectionError, match="speedJ was refused"):
         robot.command(np.zeros(6))
     assert fake.names()[-1] == "speedStop"
 

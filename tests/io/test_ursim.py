@@ -50,6 +50,7 @@ from hrcsafe.io.ursim import (
     request_stats,
     start_ursim,
 )
+from hrcsafe.io.ursim_rtde import THREAD_PERIOD_S
 from hrcsafe.io.ursim_rtde.rtde_control import RTDEControlInterface
 from hrcsafe.io.ursim_rtde.rtde_receive import RTDEReceiveInterface
 
@@ -588,6 +589,8 @@ def test_a_dead_controller_is_a_lost_connection(sim: URSimProcess) -> None:
     robot.state()
     assert sim.close() == 0
     _wait(lambda: not recv.isConnected(), 0.1 + SLACK_S, "isConnected() to turn False")
+    # the robot's own interface may have read its last state up to a thread period later
+    time.sleep(THREAD_PERIOD_S)
     with pytest.raises(RobotConnectionError, match="lost its connection"):
         robot.state()
     recv.disconnect()

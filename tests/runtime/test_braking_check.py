@@ -193,3 +193,43 @@ def test_reusing_the_cycles_capsules_changes_nothing_and_is_never_stale(ur5: Rob
     human.positions[:] += np.array([5.0, 0.0, 0.0])  # the same object, moved far away
     moved = check.check(Q, qd, np.zeros(6), 0.002, human)
     assert moved.ok and moved.clearance > first.clearance + 4.0
+
+
+def test_checking_several_commands_at_once_is_checking_each(ur5: RobotModel) -> None:
+    """``check_many`` (the filter's blends, in one pass) gives what ``check`` gives for each
+    command, to rounding: the same verdicts and stop times."""
+    check = BrakingCheck(ur5, SK, 2.0, 0.1, 15.0)
+    rng = np.random.default_rng(11)
+    _, tip = _toward(ur5, 0.5)
+    for _ in range(20):
+        qd = rng.uniform(-1.5, 1.5, 6)
+        qdds = rng.uniform(-10.0, 10.0, (4, 6))
+        human = hand_person(tip + rng.uniform(-0.8, 0.8, 3))
+        many = check.check_many(Q, qd, qdds, 0.002, human)
+        assert len(many) == 4
+        for qdd, res in zip(qdds, many, strict=True):
+            one = check.check(Q, qd, qdd, 0.002, human)
+            assert res.ok == one.ok
+            np.testing.assert_allclose(res.clearance, one.clearance, rtol=0.0, atol=1e-12)
+            np.testing.assert_allclose(res.stop_time, one.stop_time, rtol=1e-15, atol=0.0)
+
+
+def test_the_cycle_time_includes_the_check(ur5: RobotModel) -> None:
+    """A command's ``cycle_us`` counts the braking check (the runtime's deadline is judged on
+    it): with a check that takes 3 ms, every cycle reports at least that."""
+    import time
+
+    qd, tip = _toward(ur5, 0.5)
+    filt, _ = build_controller("cbf", ur5, SK, controller_settings("default"), path_speed=0.5)
+    check = filt.braking_check
+    assert check is not None
+    slow_check = check.check
+
+    def slow(*args: object, **kwargs: object) -> object:
+        time.sleep(0.003)
+        return slow_check(*args, **kwargs)  # type: ignore[arg-type]
+
+    check.check = slow  # type: ignore[method-assign]
+    for far in (2.0, 0.3):  # passes (qp), refused (blended or braked)
+        out = filt.step(0.0, Q, qd, hand_person(tip + np.array([far, 0.0, 0.0])), JointVelocity(qd))
+        assert out.cycle_us >= 3000.0, (out.mode, out.reason, out.cycle_us)

@@ -7,10 +7,12 @@ between the two, and nothing in it switches a safety measure off:
 * its settings (:class:`URSettings`, section ``ur``) are validated where they are built; a NaN,
   an infinity, a wrong type or a value out of its documented range raises
   :class:`~hrcsafe.errors.ConfigError` naming ``ur.<field>``;
-* it arms the controller's RTDE **watchdog** when it connects and kicks it at every state poll
-  (every :meth:`~URRTDERobot.command` polls the state first): when the runtime stalls or dies,
-  the controller stops the arm on its own after at most ``watchdog_time`` (default 0.02 s, ten
-  500 Hz periods);
+* it arms the controller's RTDE **watchdog** when it connects; every ``speedJ`` is an input
+  update for it, and a state poll kicks it whenever the last input went out a quarter of
+  ``watchdog_time`` ago or more (a loop that polls without commanding, after a stop, keeps the
+  program running; a loop that commands at every period sends no kicks besides): when the
+  runtime stalls or dies, the controller stops the arm on its own after at most
+  ``watchdog_time`` (default 0.02 s, ten 500 Hz periods) from its last input;
 * **any failure stops the arm**: an exception of ``ur_rtde`` (in :meth:`~URRTDERobot.state`,
   :meth:`~URRTDERobot.command`, the watchdog calls), a command ``ur_rtde`` answers ``False``
   (the control script is not running, the arm is protective- or emergency-stopped), a state that
@@ -87,6 +89,7 @@ import importlib
 import ipaddress
 import math
 import re
+import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -107,6 +110,9 @@ N_JOINTS = 6
 UR_ACCELERATION_MAX = 40.0
 #: The fastest joint of any UR arm [rad/s]: 360 deg/s, the wrists of the UR3 (CB3 and e-Series).
 UR_SPEED_MAX = 2.0 * math.pi
+#: A state poll kicks the watchdog when the last input (``speedJ`` or a kick) went out this
+#: share of ``watchdog_time`` ago or more.
+KICK_SHARE = 0.25
 
 _LABEL = re.compile(r"(?!-)[A-Za-z0-9-]{1,63}(?<!-)")
 _HOST_EXPECTED = "a host name or an IP address (a string; empty: given to URRTDERobot)"
@@ -254,6 +260,8 @@ class URRTDERobot:
         self._qd_limit = np.asarray(settings.qd_limit, dtype=float)
         self._fault: str | None = None
         self._ctrl: Any = None
+        self._last_input = -math.inf  # perf_counter of the last input the watchdog counts [s]
+        self._kick_after = KICK_SHARE * settings.watchdog_time
         prefix = f"{rtde_module}." if rtde_module else ""
         try:
             control = importlib.import_module(f"{prefix}rtde_control")
@@ -288,7 +296,15 @@ class URRTDERobot:
     # ------------------------------------------------------------------ the Robot protocol
 
     def state(self) -> JointState:
-        """The measured joint state (``getActualQ``, ``getActualQd``); kicks the watchdog."""
+        """The measured joint state (``getActualQ``, ``getActualQd``); kicks the watchdog when
+        its last input went out :data:`KICK_SHARE` of ``watchdog_time`` ago or more."""
+        js = self._read()
+        if time.perf_counter() - self._last_input >= self._kick_after:
+            self._kick()
+        return js
+
+    def _read(self) -> JointState:
+        """The checked joint state, without an input for the watchdog."""
         self._check_fault()
         with self._guard("reading the joint state"):
             connected = self._recv.isConnected()
@@ -307,7 +323,6 @@ class URRTDERobot:
             or not (np.isfinite(q).all() and np.isfinite(qd).all())
         ):
             self._fail(f"robot reported an invalid joint state q={q!r}, qd={qd!r}")
-        self._kick()
         return JointState(q, qd)
 
     def command(self, qdd: FloatArray) -> None:
@@ -325,7 +340,7 @@ class URRTDERobot:
             self._fail(f"refusing to send a non-finite or mis-shaped command {qdd!r}", exc)
         if a.shape != (N_JOINTS,) or not np.isfinite(a).all():
             self._fail(f"refusing to send a non-finite or mis-shaped command {a!r}")
-        qd = self.state().qd
+        qd = self._read().qd  # the command itself is the watchdog's input
         target, acc = self._speedj_arguments(qd, a)
         s = self.settings
         if not (
@@ -338,6 +353,7 @@ class URRTDERobot:
             ok = self._ctrl.speedJ(target.tolist(), acc, s.period)
         if ok is False:
             self._fail("speedJ was refused by ur_rtde (control script not running or arm stopped)")
+        self._last_input = time.perf_counter()
 
     def stop(self) -> None:
         """Brake to rest at ``stop_deceleration`` and hold: ``speedJ`` to zero speed at that
@@ -363,6 +379,7 @@ class URRTDERobot:
             ok = self._ctrl.speedJ([0.0] * N_JOINTS, a, self.settings.period)
         if ok is False:
             self._fail(f"speedJ to rest at {a:g} rad/s^2 was refused by ur_rtde")
+        self._last_input = time.perf_counter()
 
     def _speed_stop(self) -> None:
         """``speedStop`` at ``stop_deceleration`` (blocking until the arm is at rest)."""
@@ -412,6 +429,7 @@ class URRTDERobot:
             ok = self._ctrl.kickWatchdog()
         if ok is False:
             self._fail("kickWatchdog was refused by ur_rtde (control script not running)")
+        self._last_input = time.perf_counter()
 
     @contextmanager
     def _guard(self, what: str) -> Iterator[None]:

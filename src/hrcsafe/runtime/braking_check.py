@@ -30,7 +30,6 @@ does at up to ``human_speed``.
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -123,12 +122,19 @@ class BrakingCheck:
     def braking_trajectory(self, q1: FloatArray, qd1: FloatArray) -> tuple[FloatArray, float]:
         """Joint positions ``(samples + 1, nv)`` [rad] of braking from ``(q1, qd1)`` at the
         deceleration, and the time to standstill [s]."""
+        Q, t_stop = self._trajectories(q1[None, :], qd1[None, :])
+        return Q[0], float(t_stop[0])
+
+    def _trajectories(self, q1: FloatArray, qd1: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:meth:`braking_trajectory` of ``B`` states ``(B, nv)``: ``(B, samples + 1, nv)``
+        and ``(B,)``."""
         a = self.deceleration
         speed = np.abs(qd1)
-        t_stop = float(speed.max(initial=0.0)) / a
+        t_stop = speed.max(axis=1, initial=0.0) / a
         # each joint at tau_j stops at min(tau_j, T_k), T_k = |qd_k| / a
-        tt = np.minimum(self._frac[:, None] * t_stop, speed / a)
-        return q1 + np.sign(qd1) * (speed * tt - 0.5 * a * tt * tt), t_stop
+        tt = np.minimum(self._frac[None, :, None] * t_stop[:, None, None], (speed / a)[:, None, :])
+        step = speed[:, None, :] * tt - 0.5 * a * tt * tt
+        return q1[:, None, :] + np.sign(qd1)[:, None, :] * step, t_stop
 
     def _index(self, n_joints: int) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
         """Proximal and distal joints and radii [m] of every body capsule of ``n_joints``
@@ -179,30 +185,48 @@ class BrakingCheck:
         braking trajectory clear of where the people can be (module docstring).  ``reuse``:
         ``human`` is the very state of the previous call, unchanged (another command of the
         same cycle), and its capsules need not be rebuilt."""
-        q1 = q + qd * dt + 0.5 * qdd * dt * dt
-        qd1 = qd + qdd * dt
+        return self.check_many(q, qd, qdd[None, :], dt, human, reuse)[0]
+
+    def check_many(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        qdds: FloatArray,
+        dt: float,
+        human: HumanState,
+        reuse: bool = False,
+    ) -> list[BrakingCheckResult]:
+        """:meth:`check` of ``B`` commands ``qdds`` ``(B, nv)`` [rad/s^2] from the same state
+        at once (the filter's blends toward braking), one result each."""
+        q1 = q + qd * dt + 0.5 * qdds * dt * dt
+        qd1 = qd + qdds * dt
         people = self._people_of(human, reuse)
-        Q, t_stop = self.braking_trajectory(q1, qd1)
+        Q, t_stop = self._trajectories(q1, qd1)
         if people is None:
-            return BrakingCheckResult(True, float("inf"), t_stop, -1, -1)
+            return [BrakingCheckResult(True, float("inf"), float(t), -1, -1) for t in t_stop]
         ha, hb, hr, valid = people
-        ra, rb = self.robot.capsules_at_many(Q)
+        batch, k_samples, nv = Q.shape
+        robot = self.robot
+        ra, rb = robot.capsules_at_many(Q.reshape(-1, nv))
+        n = robot.capsules.n
+        ra = ra.reshape(batch, k_samples * n, 3)
+        rb = rb.reshape(batch, k_samples * n, 3)
         step = t_stop / self.samples
         # how far a capsule's points can move between two samples (half of it: the nearer
         # sample), from the speeds of the joints that move it
-        between = 0.5 * step * (self.robot.chain_mask @ np.abs(qd1)) * self.reach
-        rr = self.robot.capsules.radius + between
+        between = (0.5 * self.reach) * step[:, None] * (np.abs(qd1) @ robot.chain_mask.T)
         # at sample j the arm is within `between` of where it is at any instant up to half a
         # step later, when a body part has moved at most v_H (T_r + dt + tau_j + step / 2)
         # (the growth is the same for every body part at a sample: it comes off the distance)
-        tau = np.minimum(self._frac * t_stop + 0.5 * step, t_stop)
+        tau = np.minimum(
+            self._frac[None, :] * t_stop[:, None] + 0.5 * step[:, None], t_stop[:, None]
+        )
         growth = self.human_speed * (self.reaction_time + dt + tau)
-        clearance, ri, hj = math.inf, -1, -1
-        for k in range(Q.shape[0]):
-            d, i, j = min_capsule_distance(ra[k], rb[k], rr, ha, hb, hr, valid)
-            d -= float(growth[k])
-            if not d >= clearance:  # the smallest, and a nan (never safe) wins
-                clearance, ri, hj = d, i, j
-                if math.isnan(d):
-                    break
-        return BrakingCheckResult(clearance > 0.0, clearance, t_stop, ri, hj)
+        # the growth of sample j taken onto its robot capsules' radii: every sample's capsules
+        # in one distance call, the first smallest in sample order (a nan: never safe)
+        rr = ((robot.capsules.radius + between)[:, None, :] + growth[:, :, None]).reshape(batch, -1)
+        out = []
+        for b in range(batch):
+            d, i, j = min_capsule_distance(ra[b], rb[b], rr[b], ha, hb, hr, valid)
+            out.append(BrakingCheckResult(d > 0.0, d, float(t_stop[b]), i % n if i >= 0 else -1, j))
+        return out

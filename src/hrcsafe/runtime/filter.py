@@ -260,6 +260,7 @@ class SafetyFilter:
         self._minus_inf = -self._inf
         self._no_inflation = np.zeros(0)
         self._zero = np.zeros(nv)
+        self._blend_shares = np.array(BRAKING_CHECK_BLENDS)[:, None]
         self._zero.flags.writeable = False
 
     def _note(self, mode: Mode, t: float, count: int, reason: str) -> None:
@@ -576,16 +577,20 @@ class SafetyFilter:
         period = self.settings.period
         res = check.check(kin.q, kin.qd, cmd.qdd, period, human)
         if res.ok:
-            return cmd
+            return cmd._replace(cycle_us=(time.perf_counter_ns() - t0) / 1e3)
         # the command blended toward braking, as little as passes: the robot slows to the speed
         # the check allows instead of braking hard and speeding up again
         brake = _never_faster(brake_acceleration(kin.qd, self.settings), kin.qd, period)
-        for share in BRAKING_CHECK_BLENDS:
-            qdd = (1.0 - share) * cmd.qdd + share * brake
-            if check.check(kin.q, kin.qd, qdd, period, human, reuse=True).ok:
+        shares = self._blend_shares
+        blends = (1.0 - shares) * cmd.qdd + shares * brake
+        tried = check.check_many(kin.q, kin.qd, blends, period, human, reuse=True)
+        for share, qdd, blended in zip(BRAKING_CHECK_BLENDS, blends, tried, strict=True):
+            if blended.ok:
                 self.braking_check_slowdowns += 1
                 return cmd._replace(
-                    qdd=qdd, reason=f"braking check: {share:.0%} of the way to braking"
+                    qdd=qdd,
+                    reason=f"braking check: {share:.0%} of the way to braking",
+                    cycle_us=(time.perf_counter_ns() - t0) / 1e3,
                 )
         self.braking_check_stops += 1
         names = self.robot.capsules.names

@@ -23,16 +23,20 @@ The port
     hosts are accepted: every command carries the sender's ``perf_counter`` as its input time,
     which only means something on the controller's own machine.
 
-Each interface owns one UDP socket and a daemon thread that keeps the latest state (the
-controller streams it at every step while the interface renews its subscription) and routes
-the replies.  The thread ends when the interface is disconnected or garbage collected.
+Each interface owns one UDP socket and a daemon thread that renews the state subscription (the
+controller streams the state at every step) and reads the socket every
+:data:`THREAD_PERIOD_S`; the caller's reads read it too (:meth:`Link.pump`), at most once
+every :data:`READ_EVERY_S`, and a request reads it while it waits for its reply.  So the
+newest state is what a read returns, and the thread wakes 100 times a second instead of at
+every datagram: a Python thread that wakes for each state would take the interpreter's lock
+from the control loop 500 times a second (ur_rtde receives in a C++ thread).  The thread ends
+when the interface is disconnected or garbage collected.
 """
 
 from __future__ import annotations
 
 import ipaddress
 import math
-import select
 import socket
 import threading
 import time
@@ -64,8 +68,10 @@ STALE_S = 0.1
 LOST_S = 0.5
 #: How often the state subscription is renewed [s] (the controller holds it for 1 s).
 RENEW_S = 0.25
-#: How long the receiving thread blocks in one read [s].
-_POLL_S = 0.05
+#: How often the receiving thread reads the socket [s].
+THREAD_PERIOD_S = 0.01
+#: A read within this long [s] of the last one takes the state that one found.
+READ_EVERY_S = 5e-4
 
 
 def resolve(hostname: str, port: int | None = None) -> tuple[str, int]:
@@ -129,7 +135,7 @@ class Link:
         except OSError as exc:
             self._sock.close()
             raise URSimError(f"cannot open a UDP socket to {host}:{port}: {exc}") from exc
-        self._sock.setblocking(False)  # both threads read without waiting; the thread selects
+        self._sock.setblocking(False)  # both threads read without waiting
         self._cond = threading.Condition()
         self._state: URSimState | None = None
         self._rx = -math.inf
@@ -137,6 +143,7 @@ class Link:
         self._waiting: set[int] = set()
         self._seq = 0
         self._refused = False  # an ICMP "port unreachable" came since the last datagram
+        self._pumped = -math.inf
         self._closed = threading.Event()
         self._history: deque[tuple[float, URSimState]] | None = (
             deque(maxlen=record) if record else None
@@ -201,7 +208,8 @@ class Link:
                             f"{self._where} (lost connection: waited {timeout_s - left:.3f} s, "
                             f"no state for {silent:.3f} s)"
                         )
-                    self._cond.wait(min(left, 0.01))
+                    self._cond.wait(min(left, 0.001))
+                    self.pump()
                 return self._replies.pop(seq)
         finally:
             with self._cond:
@@ -225,9 +233,14 @@ class Link:
         with self._cond:
             return list(self._history) if self._history is not None else []
 
-    def pump(self) -> None:
+    def pump(self, every: float = 0.0) -> None:
         """Read what is waiting on the socket in the calling thread (the newest state even when
-        the receiving thread has not run lately)."""
+        the receiving thread has not run lately); nothing when the last read was less than
+        ``every`` [s] ago."""
+        now = time.perf_counter()
+        if now - self._pumped < every:
+            return
+        self._pumped = now
         for _ in range(1024):
             try:
                 data = self._sock.recv(MAX_REPLY + 1)
@@ -255,19 +268,10 @@ class Link:
                 except OSError:
                     pass  # the controller is not there (yet): the state goes stale
             try:
-                readable, _, _ = select.select([self._sock], [], [], _POLL_S)
-                if not readable:
-                    continue
-                data = self._sock.recv(MAX_REPLY + 1)
-            except BlockingIOError:
-                continue  # the other thread read it first
-            except (OSError, ValueError):
-                if self._closed.is_set():
-                    return
-                self._note_refused()
-                time.sleep(0.01)  # an ICMP error of a missing controller; retry
-                continue
-            self._accept(data)
+                self.pump()
+            except ValueError:  # pragma: no cover - the socket was closed under the read
+                return
+            self._closed.wait(THREAD_PERIOD_S)
 
     def _note_refused(self) -> None:
         with self._cond:

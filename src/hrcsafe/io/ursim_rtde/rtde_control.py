@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 from hrcsafe.io.ur_rtde import N_JOINTS, UR_ACCELERATION_MAX
 from hrcsafe.io.ursim import Msg, URSimError
-from hrcsafe.io.ursim_rtde import LOST_S, Link, resolve
+from hrcsafe.io.ursim_rtde import LOST_S, READ_EVERY_S, Link, resolve
 
 __all__ = ["RTDEControlInterface"]
 
@@ -131,10 +131,10 @@ class RTDEControlInterface:
         return self._running()
 
     def isConnected(self) -> bool:
-        """A state came within the last ``LOST_S`` = 0.5 s."""
+        """A state was received (read off the socket) within the last ``LOST_S`` = 0.5 s."""
         if self._link.closed:
             return False
-        self._link.pump()
+        self._link.pump(READ_EVERY_S)
         return self._link.age() < LOST_S
 
     def disconnect(self) -> None:
@@ -149,12 +149,12 @@ class RTDEControlInterface:
     # ------------------------------------------------------------------ helpers
 
     def _session_seen(self) -> bool:
-        self._link.pump()
+        self._link.pump(READ_EVERY_S)
         state = self._link.state()
         return state is not None and state.session == self._session
 
     def _running(self) -> bool:
-        self._link.pump()
+        self._link.pump(READ_EVERY_S)
         state = self._link.state()
         if state is None or self._link.age() > LOST_S:
             raise URSimError(

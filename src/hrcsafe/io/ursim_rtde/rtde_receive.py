@@ -8,7 +8,7 @@ import weakref
 from collections.abc import Sequence
 
 from hrcsafe.io.ursim import URSimError, URSimState
-from hrcsafe.io.ursim_rtde import STALE_S, Link, resolve
+from hrcsafe.io.ursim_rtde import READ_EVERY_S, STALE_S, Link, resolve
 
 __all__ = ["RTDEReceiveInterface"]
 
@@ -69,10 +69,10 @@ class RTDEReceiveInterface:
             self._link.pump()
 
     def isConnected(self) -> bool:
-        """A state arrived within the last 0.1 s."""
+        """A state was received (read off the socket) within the last 0.1 s."""
         if self._link.closed:
             return False
-        self._link.pump()
+        self._link.pump(READ_EVERY_S)
         return self._link.age() < STALE_S
 
     def getActualQ(self) -> list[float]:
