@@ -427,12 +427,21 @@ def _publish_skeleton(args: argparse.Namespace) -> int:
             ) from None
         return epoch
 
+    topics: dict[str, str] = {}
+    for item in args.topic or ():
+        cid, sep, topic = item.partition("=")
+        if not (sep and cid and topic) or cid in topics:
+            raise ConfigError(
+                "publish-skeleton.topic", item, "CAMERA=TOPIC, once per camera, both non-empty"
+            )
+        topics[cid] = topic
     stats = run_publisher(
         args.source,
         args.camera or (),
         connect=args.connect or (),
         listen=args.listen or (),
         topic_prefix=args.topic_prefix,
+        topics=topics,
         domain_id=args.domain_id,
         epoch=args.epoch,
         read_epoch=read_epoch if args.wait_epoch else None,
@@ -1032,6 +1041,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", help="a Zenoh endpoint to connect to")
     p.add_argument("--listen", action="append", help="a Zenoh endpoint to listen on")
     p.add_argument("--topic-prefix", default="hrcsafe/skeleton", help="topics <prefix>/<camera>")
+    p.add_argument(
+        "--topic",
+        action="append",
+        metavar="CAMERA=TOPIC",
+        help="the topic of one camera, instead of <prefix>/<camera> (repeatable)",
+    )
     p.add_argument(
         "--domain-id",
         type=_int_in(0, 232),

@@ -311,3 +311,30 @@ def test_the_publishers_of_a_live_run_speak_its_ros_domain() -> None:
     cmd = publisher_command("handover", ["main"], "tcp/127.0.0.1:7450", 7)
     assert cmd[cmd.index("--domain-id") + 1] == "7"
     assert cmd[cmd.index("--camera") + 1] == "main"
+
+
+def test_each_publisher_plays_its_cameras_on_the_topics_the_runtime_reads() -> None:
+    """A camera given its own topic is published there (the loop-back's publishers used the
+    default topic whatever the configuration said)."""
+    from hrcsafe.cell.processes import publisher_commands
+
+    cfg = parse_live_config(
+        MINIMAL.replace('id = "main"', 'id = "main"\ntopic = "cell/body/front"')
+        + '[[cameras]]\nid = "secondary"\n'
+        + '[[publishers]]\ncameras = ["main"]\n[[publishers]]\ncameras = ["secondary"]\n'
+    )
+    front, side = publisher_commands(cfg, "handover")
+    assert front[front.index("--topic") + 1] == "main=cell/body/front"
+    assert side[side.index("--topic") + 1] == "secondary=hrcsafe/skeleton/secondary"
+    assert front[front.index("--connect") + 1] == "tcp/127.0.0.1:7450"
+
+
+@pytest.mark.parametrize("item", ["main", "=x", "main=", "other=x"])
+def test_a_bad_topic_of_publish_skeleton_names_its_key(
+    item: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hrcsafe.cli import EXIT_ERROR, main
+
+    args = ["publish-skeleton", "handover", "--camera", "main", "--topic", item, "--quiet"]
+    assert main(args) == EXIT_ERROR
+    assert "publish-skeleton.topic" in capsys.readouterr().err

@@ -16,7 +16,7 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
@@ -64,31 +64,54 @@ class SensorClock:
 
 
 def publisher_command(
-    source: str, cameras: Sequence[str], endpoint: str, domain_id: int = 0
+    source: str,
+    cameras: Sequence[str],
+    endpoint: str,
+    domain_id: int = 0,
+    topics: Mapping[str, str] | None = None,
 ) -> list[str]:
-    """The command line of a ``hrcsafe publish-skeleton`` process."""
+    """The command line of a ``hrcsafe publish-skeleton`` process (``topics``: camera id ->
+    topic, for cameras on another topic than the default)."""
     cmd = [sys.executable, "-m", "hrcsafe", "publish-skeleton", source, "--connect", endpoint]
     cmd += ["--domain-id", str(int(domain_id))]
     for cid in cameras:
         cmd += ["--camera", cid]
+    for cid, topic in (topics or {}).items():
+        cmd += ["--topic", f"{cid}={topic}"]
     cmd += ["--wait-epoch", "--quiet"]
     return cmd
+
+
+def publisher_commands(config: LiveConfig, scenario_source: str) -> list[list[str]]:
+    """The command lines of the ``[[publishers]]`` processes: each plays its cameras into the
+    first ``[transport] listen`` endpoint, in the configuration's ROS 2 domain, every camera on
+    the topic the runtime subscribes to."""
+    endpoint = config.transport.listen[0] if config.transport.listen else ""
+    out = []
+    for pub in config.publishers:
+        if not endpoint:
+            raise ConfigError("transport.listen", [], "an endpoint the publishers connect to")
+        topics = {c.id: config.topic(c) for c in config.cameras if c.id in pub.cameras}
+        out.append(
+            publisher_command(
+                pub.source or scenario_source,
+                pub.cameras,
+                endpoint,
+                config.transport.domain_id,
+                topics,
+            )
+        )
+    return out
 
 
 @contextmanager
 def start_publishers(
     config: LiveConfig, scenario_source: str
 ) -> Iterator[list[subprocess.Popen[str]]]:
-    """Start the ``[[publishers]]`` processes; stop them on exit."""
+    """Start the ``[[publishers]]`` processes (:func:`publisher_commands`); stop them on exit."""
     procs: list[subprocess.Popen[str]] = []
-    endpoint = config.transport.listen[0] if config.transport.listen else ""
     try:
-        for pub in config.publishers:
-            if not endpoint:
-                raise ConfigError("transport.listen", [], "an endpoint the publishers connect to")
-            cmd = publisher_command(
-                pub.source or scenario_source, pub.cameras, endpoint, config.transport.domain_id
-            )
+        for cmd in publisher_commands(config, scenario_source):
             proc = subprocess.Popen(
                 cmd,
                 stdin=subprocess.PIPE,

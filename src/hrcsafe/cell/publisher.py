@@ -18,7 +18,7 @@ publisher is ready are skipped and counted (a publisher started late).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -202,6 +202,7 @@ def run_publisher(
     connect: Sequence[str] = (),
     listen: Sequence[str] = (),
     topic_prefix: str = DEFAULT_TOPIC_PREFIX,
+    topics: Mapping[str, str] | None = None,
     domain_id: int = 0,
     epoch: float | None = None,
     read_epoch: Callable[[], float] | None = None,
@@ -209,8 +210,8 @@ def run_publisher(
     should_stop: Callable[[], bool] = lambda: False,
 ) -> PublishStats:
     """``hrcsafe publish-skeleton``: play ``source`` as the cameras ``cameras`` (default: all
-    the scenario's) over Zenoh, each on ``<topic_prefix>/<camera id>`` in ROS 2 domain
-    ``domain_id``.
+    the scenario's) over Zenoh, each on ``<topic_prefix>/<camera id>`` (or its topic in
+    ``topics``, camera id -> topic) in ROS 2 domain ``domain_id``.
 
     The frames are computed first; then ``ready()`` is called and the cameras' time 0 is
     ``epoch`` (system time [s]), or what ``read_epoch()`` returns (the live runtime sends it),
@@ -221,14 +222,19 @@ def run_publisher(
     scenario = source_scenario(source)
     sk = default_skeleton()
     ids = list(cameras) or [c.camera_id for c in tracking_setup(scenario.tracking, 0).cameras]
+    chosen = dict(topics or {})
+    unknown = sorted(set(chosen) - set(ids))
+    if unknown:
+        raise ConfigError(
+            "publish-skeleton.topic", unknown, f"topics of the cameras played ({', '.join(ids)})"
+        )
     played = camera_frames(scenario, ids, sk)
     config = zenoh_config(listen=tuple(listen), connect=tuple(connect))
     pubs: dict[str, Any] = {}
     try:
         for cid in ids:
-            pubs[cid] = SkeletonPublisher(
-                camera_topic(cid, topic_prefix), cid, sk.joint_names, config, domain_id=domain_id
-            )
+            topic = chosen.get(cid) or camera_topic(cid, topic_prefix)
+            pubs[cid] = SkeletonPublisher(topic, cid, sk.joint_names, config, domain_id=domain_id)
         ready()
         t0 = epoch if epoch is not None else (read_epoch() if read_epoch else time.time())
 
