@@ -153,6 +153,26 @@ def test_a_full_calibration_table() -> None:
     assert variances["right"] == (default.position_var, default.quaternion_var)
 
 
+def test_the_loopback_tells_the_bank_the_simulated_cameras_noise() -> None:
+    """On the loop-back a camera without its own variances gets what the simulator tells its
+    bank for that camera (the secondary is noisier than the paper's R); given ones stay."""
+    config = parse_live_config(LOOPBACK)
+    scenario = load_scenario(config.scenario_path())
+    simulated = tracking_setup(scenario.tracking, int(scenario.seed)).variances()
+    variances = camera_variances(config, scenario)
+    assert variances == {cid: simulated[cid] for cid in ("main", "secondary")}
+    paper = FusionCamera()
+    assert variances["secondary"][0][0] > paper.position_var[0]
+    assert camera_variances(config) == {
+        c.id: (paper.position_var, paper.quaternion_var) for c in config.cameras
+    }
+    text = LOOPBACK.replace(
+        'id = "secondary"\n', 'id = "secondary"\nposition_var = [1e-4, 1e-4, 1e-4]\n', 1
+    )
+    own = camera_variances(parse_live_config(text), scenario)
+    assert own["secondary"] == ((1e-4, 1e-4, 1e-4), simulated["secondary"][1])
+
+
 @pytest.mark.parametrize(
     ("table", "key"),
     [
@@ -367,8 +387,10 @@ def test_the_loopback_calibration_finds_the_scenario_cameras(
     assert result.calibration.body is not None and sim.body is not None
     assert np.array_equal(result.calibration.body, sim.body)
     np.testing.assert_allclose(result.calibration.bones.lengths, sim.bones.lengths, atol=0.005)
-    # the variances are the paper's unless [[cameras]] says otherwise
-    assert result.calibration.cameras["secondary"].position_var == FusionCamera().position_var
+    # the variances are the simulated cameras' (the simulator's bank is told the same)
+    for cid in ("main", "secondary"):
+        got, told = result.calibration.cameras[cid], sim.cameras[cid]
+        assert (got.position_var, got.quaternion_var) == (told.position_var, told.quaternion_var)
     json.dumps(calibration_summary(result, "cell.json", SKELETON))
 
 

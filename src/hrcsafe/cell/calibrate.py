@@ -13,7 +13,8 @@ cameras and stream (:mod:`hrcsafe.cell.live`):
    main camera detects it, ``calibration.marker_in_main``, and in the robot base frame,
    ``calibration.marker_in_robot``), and measures the Skeleton Bones reference lengths
    (:func:`~hrcsafe.runtime.calibration.calibrate_cell`); each camera's measurement variances
-   are its ``[[cameras]]`` ``position_var`` / ``quaternion_var``, else the paper's
+   are its ``[[cameras]]`` ``position_var`` / ``quaternion_var``, else on the loop-back the
+   simulated camera's (:func:`camera_variances`), else the paper's
    (:class:`~hrcsafe.tracking.settings.FusionCamera`);
 3. the command writes the result as a calibration document
    (:func:`~hrcsafe.io.calibration_file.write_calibration`), by default to
@@ -174,18 +175,24 @@ def marker_poses(
     return in_main, in_robot, "scenario (loop-back)"
 
 
-def camera_variances(config: LiveConfig) -> Variances:
+def camera_variances(config: LiveConfig, scenario: Scenario | None = None) -> Variances:
     """Each camera's measurement variances (camera frame): its ``[[cameras]]``
-    ``position_var`` / ``quaternion_var``, else :class:`~hrcsafe.tracking.settings.
-    FusionCamera`'s defaults (the paper's)."""
+    ``position_var`` / ``quaternion_var``; else, on a loop-back with its ``scenario``, those
+    the simulator tells its bank for that simulated camera (the paper's scaled by the camera's
+    noise factor: the secondary camera is noisier); else
+    :class:`~hrcsafe.tracking.settings.FusionCamera`'s defaults (the paper's)."""
     default = FusionCamera()
-    return {
-        c.id: (
-            c.position_var if c.position_var is not None else default.position_var,
-            c.quaternion_var if c.quaternion_var is not None else default.quaternion_var,
+    simulated: Variances = {}
+    if scenario is not None and is_loopback(config):
+        simulated = dict(tracking_setup(scenario.tracking, int(scenario.seed)).variances())
+    out: Variances = {}
+    for c in config.cameras:
+        sim_p, sim_q = simulated.get(c.id, (default.position_var, default.quaternion_var))
+        out[c.id] = (
+            c.position_var if c.position_var is not None else sim_p,
+            c.quaternion_var if c.quaternion_var is not None else sim_q,
         )
-        for c in config.cameras
-    }
+    return out
 
 
 def loopback_body(scenario: Scenario, skeleton: Skeleton) -> BoolArray:
@@ -316,7 +323,7 @@ def calibrate_standing(
     _check_frames(frames, skeleton, window)
     in_main, in_robot, origin = marker_poses(config, scenario)
     body = loopback_body(scenario, skeleton) if is_loopback(config) else None
-    variances = camera_variances(config)
+    variances = camera_variances(config, scenario)
     try:
         calibration, secondary = calibrate_cell(
             frames, main, in_main, in_robot, skeleton, variances, body=body
