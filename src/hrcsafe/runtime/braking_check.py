@@ -109,6 +109,8 @@ class BrakingCheck:
         self.deceleration = float(deceleration)
         self.samples = samples
         self._frac = np.linspace(0.0, 1.0, samples + 1)
+        self._frac3 = self._frac[None, :, None]
+        self._chain_t = np.ascontiguousarray(robot.chain_mask.T, dtype=np.float64)
         self._last: tuple[HumanState, Any] | None = None
         self._indices: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]] = {}
         # the arm's reach from its base, taken at q = 0 (the UR arms' stretched pose: their
@@ -132,8 +134,8 @@ class BrakingCheck:
         speed = np.abs(qd1)
         t_stop = speed.max(axis=1, initial=0.0) / a
         # each joint at tau_j stops at min(tau_j, T_k), T_k = |qd_k| / a
-        tt = np.minimum(self._frac[None, :, None] * t_stop[:, None, None], (speed / a)[:, None, :])
-        step = speed[:, None, :] * tt - 0.5 * a * tt * tt
+        tt = np.minimum(self._frac3 * t_stop[:, None, None], (speed / a)[:, None, :])
+        step = (speed[:, None, :] - (0.5 * a) * tt) * tt
         return q1[:, None, :] + np.sign(qd1)[:, None, :] * step, t_stop
 
     def _index(self, n_joints: int) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
@@ -214,7 +216,7 @@ class BrakingCheck:
         step = t_stop / self.samples
         # how far a capsule's points can move between two samples (half of it: the nearer
         # sample), from the speeds of the joints that move it
-        between = (0.5 * self.reach) * step[:, None] * (np.abs(qd1) @ robot.chain_mask.T)
+        between = ((0.5 * self.reach) * step)[:, None] * (np.abs(qd1) @ self._chain_t)
         # at sample j the arm is within `between` of where it is at any instant up to half a
         # step later, when a body part has moved at most v_H (T_r + dt + tau_j + step / 2)
         # (the growth is the same for every body part at a sample: it comes off the distance)
