@@ -110,6 +110,7 @@ class BrakingCheck:
         self.samples = samples
         self._frac = np.linspace(0.0, 1.0, samples + 1)
         self._frac3 = self._frac[None, :, None]
+        self._frac_mid = np.minimum(self._frac + 0.5 / samples, 1.0)
         self._chain_t = np.ascontiguousarray(robot.chain_mask.T, dtype=np.float64)
         self._last: tuple[HumanState, Any] | None = None
         self._indices: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]] = {}
@@ -220,9 +221,8 @@ class BrakingCheck:
         # at sample j the arm is within `between` of where it is at any instant up to half a
         # step later, when a body part has moved at most v_H (T_r + dt + tau_j + step / 2)
         # (the growth is the same for every body part at a sample: it comes off the distance)
-        tau = np.minimum(
-            self._frac[None, :] * t_stop[:, None] + 0.5 * step[:, None], t_stop[:, None]
-        )
+        # (tau_j = min(j + 1/2, samples) * step: half a step later, at most the standstill)
+        tau = self._frac_mid[None, :] * t_stop[:, None]
         growth = self.human_speed * (self.reaction_time + dt + tau)
         # the growth of sample j taken onto its robot capsules' radii: every sample's capsules
         # in one distance call, the first smallest in sample order (a nan: never safe)
