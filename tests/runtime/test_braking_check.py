@@ -233,3 +233,11 @@ def test_the_cycle_time_includes_the_check(ur5: RobotModel) -> None:
     for far in (2.0, 0.3):  # passes (qp), refused (blended or braked)
         out = filt.step(0.0, Q, qd, hand_person(tip + np.array([far, 0.0, 0.0])), JointVelocity(qd))
         assert out.cycle_us >= 3000.0, (out.mode, out.reason, out.cycle_us)
+
+
+def test_commands_of_the_wrong_shape_are_refused(ur5: RobotModel) -> None:
+    check = BrakingCheck(ur5, SK, 2.0, 0.1, 15.0)
+    human = hand_person(np.array([0.5, 0.0, 0.5]))
+    for bad in (np.zeros(6), np.zeros((2, 5)), np.zeros((1, 2, 6))):
+        with pytest.raises(ValueError, match="shape"):
+            check.check_many(Q, np.zeros(6), bad, 0.002, human)

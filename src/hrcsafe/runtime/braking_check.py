@@ -19,8 +19,9 @@ the QP's rows or of the barrier kernel):
    sample interval more: the arm between two samples is checked at the nearer one);
 4. the command passes when every robot capsule of the braking trajectory is clear of every
    grown body part; otherwise the filter tries it blended a quarter, half and three quarters
-   of the way toward braking (the first blend that passes is sent), and brakes now if none
-   does (``SafetyFilter`` mode ``brake``; ``docs/derivations.md`` 2e).
+   of the way toward braking, all three in one pass (:meth:`BrakingCheck.check_many`; the
+   first blend that passes is sent), and brakes now if none does (``SafetyFilter`` mode
+   ``brake``; ``docs/derivations.md`` 2e).
 
 A robot at rest whose braking volume (its own capsules) is clear passes; a person already inside
 the grown volume of a robot at rest makes every motion fail, so the robot waits until the person
@@ -200,7 +201,17 @@ class BrakingCheck:
         reuse: bool = False,
     ) -> list[BrakingCheckResult]:
         """:meth:`check` of ``B`` commands ``qdds`` ``(B, nv)`` [rad/s^2] from the same state
-        at once (the filter's blends toward braking), one result each."""
+        at once (the filter's blends toward braking), one result each.
+
+        Raises
+        ------
+        ValueError
+            ``qdds`` is not ``(B, nv)`` for the ``nv`` joints of ``q``.
+        """
+        if qdds.ndim != 2 or qdds.shape[1] != q.shape[0]:
+            raise ValueError(
+                f"check_many takes commands of shape (B, {q.shape[0]}), not {qdds.shape}"
+            )
         q1 = q + qd * dt + 0.5 * qdds * dt * dt
         qd1 = qd + qdds * dt
         people = self._people_of(human, reuse)
