@@ -110,7 +110,6 @@ class BrakingCheck:
         self.deceleration = float(deceleration)
         self.samples = samples
         self._frac = np.linspace(0.0, 1.0, samples + 1)
-        self._frac3 = self._frac[None, :, None]
         self._frac_mid = np.minimum(self._frac + 0.5 / samples, 1.0)
         self._chain_t = np.ascontiguousarray(robot.chain_mask.T, dtype=np.float64)
         self._last: tuple[HumanState, Any] | None = None
@@ -136,7 +135,7 @@ class BrakingCheck:
         speed = np.abs(qd1)
         t_stop = speed.max(axis=1, initial=0.0) / a
         # each joint at tau_j stops at min(tau_j, T_k), T_k = |qd_k| / a
-        tt = np.minimum(self._frac3 * t_stop[:, None, None], (speed / a)[:, None, :])
+        tt = np.minimum(self._frac[None, :, None] * t_stop[:, None, None], (speed / a)[:, None, :])
         step = (speed[:, None, :] - (0.5 * a) * tt) * tt
         return q1[:, None, :] + np.sign(qd1)[:, None, :] * step, t_stop
 
