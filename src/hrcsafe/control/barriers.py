@@ -246,7 +246,7 @@ class CapsuleBarrier:
         # every other part is at least as far from a link as its closest capsule
         if not self.parts or not base.n or float(base.h.min()) > PART_ROW_RANGE:
             return base
-        blocks = [base]
+        picked = []
         tables = self._part_tables(prox, dist)
         # the body part (and person) of each link's closest capsule: its part has its row
         closest_part = self._part_of[base.human_capsule]
@@ -254,10 +254,12 @@ class CapsuleBarrier:
             rows = self._kernel_rows(kin, human, g_prox, g_dist, r_human[g], names)
             if not rows.n:
                 continue
-            keep = (rows.h <= PART_ROW_RANGE) & (closest_part != person * len(self.parts) + k)
-            if keep.any():
-                blocks.append(_take(rows, keep, g))
-        return blocks[0] if len(blocks) == 1 else _concatenate(blocks)
+            keep = np.flatnonzero(
+                (rows.h <= PART_ROW_RANGE) & (closest_part != person * len(self.parts) + k)
+            )
+            if keep.size:
+                picked.append((rows, keep, g))
+        return _with_part_rows(base, picked) if picked else base
 
     def _part_tables(
         self, prox: IntArray, dist: IntArray
@@ -347,42 +349,35 @@ class CapsuleBarrier:
         raise GeometryError("barrier rows: non-finite robot or human capsule coordinates")
 
 
-def _take(rows: BarrierRows, keep: BoolArray, capsules: IntArray) -> BarrierRows:
-    """The rows ``keep`` of ``rows``, their human capsules mapped through ``capsules``."""
-    return BarrierRows(
-        rows.links[keep],
-        rows.A[keep],
-        rows.upper[keep],
-        rows.h[keep],
-        rows.hd[keep],
-        rows.barrier[keep],
-        capsules[rows.human_capsule[keep]],
-        rows.control_point[keep],
-        rows.human_point[keep],
-        rows.violated[keep],
-        int(rows.violated[keep].sum()),
-        rows.ds,
-        tuple(nm for nm, k in zip(rows.names, keep, strict=True) if k),
+def _with_part_rows(
+    base: BarrierRows, picked: list[tuple[BarrierRows, IntArray, IntArray]]
+) -> BarrierRows:
+    """``base``'s rows, then the rows ``keep`` of each body part's ``rows``, their human
+    capsules mapped through the part's ``capsules`` (``picked``: ``(rows, keep, capsules)``)."""
+
+    def cat(field: str) -> Any:
+        return np.concatenate(
+            [getattr(base, field)] + [getattr(r, field)[keep] for r, keep, _ in picked]
+        )
+
+    violated = cat("violated")
+    human_capsule = np.concatenate(
+        [base.human_capsule] + [g[r.human_capsule[keep]] for r, keep, g in picked]
     )
-
-
-def _concatenate(blocks: list[BarrierRows]) -> BarrierRows:
-    """The rows of ``blocks`` one after the other."""
-    cat = np.concatenate
     return BarrierRows(
-        cat([b.links for b in blocks]),
-        cat([b.A for b in blocks]),
-        cat([b.upper for b in blocks]),
-        cat([b.h for b in blocks]),
-        cat([b.hd for b in blocks]),
-        cat([b.barrier for b in blocks]),
-        cat([b.human_capsule for b in blocks]),
-        cat([b.control_point for b in blocks]),
-        cat([b.human_point for b in blocks]),
-        cat([b.violated for b in blocks]),
-        sum(b.n_violated for b in blocks),
-        blocks[0].ds,
-        tuple(nm for b in blocks for nm in b.names),
+        cat("links"),
+        cat("A"),
+        cat("upper"),
+        cat("h"),
+        cat("hd"),
+        cat("barrier"),
+        human_capsule,
+        cat("control_point"),
+        cat("human_point"),
+        violated,
+        int(violated.sum()),
+        base.ds,
+        base.names + tuple(r.names[i] for r, keep, _ in picked for i in keep),
     )
 
 
