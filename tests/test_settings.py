@@ -247,8 +247,13 @@ def test_simulate_runs_the_presets_tracker(monkeypatch: pytest.MonkeyPatch) -> N
     class Stop(Exception):
         pass
 
-    def capture(mode: str, motion: Any, skeleton: Any, robot: Any, scenario: Any, ds: float):
+    stale: list[Any] = []
+
+    def capture(
+        mode: str, motion: Any, skeleton: Any, robot: Any, scenario: Any, ds: float, bound: Any
+    ):
         seen.append(tuple(scenario.tracking.estimator.process.ekf.q_step))
+        stale.append(bound)
         raise Stop
 
     monkeypatch.setattr(loop, "build_perception", capture)
@@ -257,3 +262,6 @@ def test_simulate_runs_the_presets_tracker(monkeypatch: pytest.MonkeyPatch) -> N
         with pytest.raises(Stop):
             loop.simulate(scenario, "cbf", preset)
     assert seen == [DEFAULT_EKF_Q, PAPER_EKF_Q]
+    # the default's braking check trusts 0.1 s old positions; the paper's preset has none
+    assert stale[0] is not None and stale[0].trusted_age_s == 0.1
+    assert stale[1] is None

@@ -62,7 +62,7 @@ from hrcsafe.io.ur_rtde import URRTDERobot, URSettings
 from hrcsafe.robot.interface import JointState, Robot
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.clock import WallClock
-from hrcsafe.runtime.controllers import build_controller
+from hrcsafe.runtime.controllers import build_controller, stale_part_bound
 from hrcsafe.runtime.estimator import Calibration, HumanStateEstimator
 from hrcsafe.runtime.filter import Command
 from hrcsafe.runtime.runtime import CycleObserver, SafetyRuntime, Schedule
@@ -392,6 +392,7 @@ def run_live(
             cset.ds,
             [source],
             sensor_offset_s=warmup,
+            stale_parts=stale_part_bound(config.controller, cset),
         )
         if mlog is not None:
             # the frames each update fuses, so that a replay runs the estimator again

@@ -335,20 +335,23 @@ def bone_pose_kernel(
     )
 
 
-@kernel(void(_R3, _RB2, _RI2, _R1, int64, _RI1, _RI1, _RB1, _F3, _F3, _F3, _B2))
-def bone_frames_kernel(p, valid, steps, signs, root, axis_a, axis_b, axis_known, x, y, q, defined):
+@kernel(void(_R3, _RB2, _RI2, _R1, int64, _RI1, _RI1, _RB1, _R2, _F2, _F3, _F3, _F3, _B2))
+def bone_frames_kernel(
+    p, valid, steps, signs, root, axis_a, axis_b, axis_known, none_in, none_out, x, y, q, defined
+):
     """:func:`bone_pose_kernel` (fresh, without rates or reference) of each pose of a batch
     ``p`` (B, J, 3), ``valid`` (B, J), with its root frame from :func:`_body_axes`; outputs
-    ``x``, ``y`` (B, J, 3), ``q`` (B, J, 4), ``defined`` (B, J)."""
-    none3 = np.empty((0, 3))
-    none4 = np.empty((0, 4))
+    ``x``, ``y`` (B, J, 3), ``q`` (B, J, 4), ``defined`` (B, J).  ``none_in``, ``none_out``:
+    empty arrays (0, 3) or (0, 4) for the rates and the reference, of the types
+    :func:`bone_pose_kernel` passes, so that both kernels share one compiled
+    :func:`_pose_root` and :func:`_pose_walk`."""
     for b in range(p.shape[0]):
         pb, vb = p[b], valid[b]
         left, up = _body_axes(pb, vb, axis_a, axis_b, axis_known)
-        _pose_root(vb, root, left, up, none4, x[b], y[b], q[b], defined[b], none3, none3)
+        _pose_root(vb, root, left, up, none_in, x[b], y[b], q[b], defined[b], none_out, none_out)
         _pose_walk(
-            pb, vb, steps, signs, left, up, none3, none3, none4, x[b], y[b], q[b], defined[b],
-            none3, none3,
+            pb, vb, steps, signs, left, up, none_in, none_in, none_in, x[b], y[b], q[b],
+            defined[b], none_out, none_out,
         )  # fmt: skip
 
 

@@ -470,6 +470,8 @@ def _frames(
         tree.axis_a,
         tree.axis_b,
         tree.axis_known,
+        _NO_QUATERNIONS,
+        _NO_VECTORS,
         x,
         y,
         q,

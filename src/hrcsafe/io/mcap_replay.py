@@ -53,6 +53,7 @@ from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.controllers import build_controller
 from hrcsafe.runtime.estimator import HumanStateEstimator, PerceptionRecorder
 from hrcsafe.runtime.settings import EstimatorSettings
+from hrcsafe.runtime.stale_parts import StalePartBound
 from hrcsafe.settings import ControllerSettings
 from hrcsafe.tracking.frames import SkeletonFrame
 
@@ -294,7 +295,8 @@ def updates(path: str | Path) -> list[LoggedUpdate]:
 def record_perception(estimator: HumanStateEstimator, recorder: PerceptionRecorder) -> None:
     """Make ``recorder`` (an MCAP log) record ``estimator``'s inputs: what it was built with
     (the ``hrcsafe.perception`` metadata record: the calibration, the settings, the sensors'
-    clock offset [s], :math:`D_s` [m]) now, every update's frames from then on."""
+    clock offset [s], :math:`D_s` [m], the stale-part bound) now, every update's frames from
+    then on."""
     recorder.add_metadata(
         PERCEPTION_RECORD,
         {
@@ -304,6 +306,11 @@ def record_perception(estimator: HumanStateEstimator, recorder: PerceptionRecord
             "estimator_settings": json.dumps(dataclasses.asdict(estimator.settings)),
             "sensor_offset_s": repr(float(estimator.sensor_offset_s)),
             "ds": repr(float(estimator.ds)),
+            "stale_parts": json.dumps(
+                None
+                if (b := estimator.stale_parts) is None
+                else {"human_speed": b.human_speed, "trusted_age_s": b.trusted_age_s}
+            ),
         },
     )
     estimator.recorder = recorder
@@ -318,13 +325,24 @@ def estimator_of(meta: dict[str, str], robot: RobotModel) -> HumanStateEstimator
         settings = from_table(EstimatorSettings, json.loads(meta["estimator_settings"]))
         offset = float(meta["sensor_offset_s"])
         ds = float(meta["ds"])
-    except (KeyError, ValueError) as exc:
+        # logs written before the stale-part bound had none
+        stale = json.loads(meta.get("stale_parts", "null"))
+        stale_parts = None if stale is None else StalePartBound(**stale)
+    except (KeyError, ValueError, TypeError) as exc:
         if isinstance(exc, ConfigError):
             raise
         raise ConfigError(
             PERCEPTION_RECORD, sorted(meta), "calibration, estimator_settings, sensor_offset_s, ds"
         ) from exc
-    return HumanStateEstimator(skeleton, robot, calibration, settings, ds, sensor_offset_s=offset)
+    return HumanStateEstimator(
+        skeleton,
+        robot,
+        calibration,
+        settings,
+        ds,
+        sensor_offset_s=offset,
+        stale_parts=stale_parts,
+    )
 
 
 def human_difference(a: HumanState, b: HumanState) -> float:

@@ -27,9 +27,18 @@ from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.braking_check import BrakingCheck
 from hrcsafe.runtime.filter import SafetyFilter
+from hrcsafe.runtime.stale_parts import StalePartBound
 from hrcsafe.settings import ControllerSettings
 
 CONTROLLERS = ("cbf", "ssm", "zones", "none")
+
+
+def stale_part_bound(name: str, settings: ControllerSettings) -> StalePartBound | None:
+    """The estimator's inflation of stale joints for controller ``name``
+    (:mod:`hrcsafe.runtime.stale_parts`): the trusted age of ``cbf``'s braking check and
+    separation rows (``None`` when both are off, and for the baselines, whose reaction time is
+    the sensor's own, as ISO/TS 15066 takes it)."""
+    return StalePartBound.from_controller(settings) if name == "cbf" else None
 
 
 def build_controller(

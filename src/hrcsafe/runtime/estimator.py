@@ -26,6 +26,10 @@ acts on, at the runtime's time ``t``:
    by the bone lengths between them: the barrier keeps the robot away from wherever it can
    be.  A body part that vanishes is never silently dropped, and never stops the robot by
    itself either.
+5. **Stale body parts** (:mod:`hrcsafe.runtime.stale_parts`, with ``stale_parts``).  A tracked
+   joint whose last accepted position is older than the controller's ``reaction_time`` (the
+   age its braking check and separation rows trust) is inflated by how far the person may
+   have moved since then; a hidden joint bounded from it (step 4) carries that along.
 
 Several people: frames carry the person's body id (:attr:`SkeletonFrame.body`); each person
 has a bank, a bone-length tracker and a hidden-part bound of their own, started by their first
@@ -52,6 +56,7 @@ from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.hidden_parts import HiddenPartBound
 from hrcsafe.runtime.settings import EstimatorSettings
+from hrcsafe.runtime.stale_parts import StalePartBound
 from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
 from hrcsafe.tracking.results import TrackerCounters, summed_counters
@@ -131,6 +136,9 @@ class EstimatorCounters(NamedTuple):
     tentative_joints : int
         Joint estimates treated as hidden because their track was (re-)initialised and not yet
         confirmed (summed over estimates; :meth:`TrackerBank.confirmed`).
+    stale_part_estimates : int
+        Valid estimates (per person) in which a tracked joint older than the trusted age was
+        inflated (:mod:`hrcsafe.runtime.stale_parts`).
     """
 
     frames: int
@@ -142,6 +150,7 @@ class EstimatorCounters(NamedTuple):
     people: int = 1
     frames_dropped_body: int = 0
     tentative_joints: int = 0
+    stale_part_estimates: int = 0
 
 
 class _Person:
@@ -188,6 +197,10 @@ class HumanStateEstimator:
         Sensor time minus runtime time [s]: frames are stamped and polled on the sensors' clock.
     recorder : PerceptionRecorder, optional
         Told every update's inputs (:attr:`recorder`; an MCAP log).
+    stale_parts : StalePartBound, optional
+        Inflates tracked joints older than the controller trusts (step 5;
+        :meth:`StalePartBound.from_controller`); ``None``: no such inflation (a controller
+        that relies on no reaction time, the ``paper`` preset).
     """
 
     def __init__(
@@ -201,6 +214,7 @@ class HumanStateEstimator:
         *,
         sensor_offset_s: float = 0.0,
         recorder: PerceptionRecorder | None = None,
+        stale_parts: StalePartBound | None = None,
     ) -> None:
         self.skeleton = skeleton
         self.robot = robot
@@ -210,6 +224,7 @@ class HumanStateEstimator:
         self.sources = tuple(sources)
         self.sensor_offset_s = float(sensor_offset_s)
         self.recorder = recorder
+        self.stale_parts = stale_parts
         # body id -> person; the set-up person (body 0) from the start
         self._people: dict[int, _Person] = {0: _Person(skeleton, calibration, settings)}
         self._last_t = 0.0
@@ -219,6 +234,7 @@ class HumanStateEstimator:
         self._bones_corrected = 0
         self._tentative = 0
         self._bad_body = 0
+        self._stale_inflated = 0
 
     @property
     def bank(self) -> TrackerBank:
@@ -253,6 +269,7 @@ class HumanStateEstimator:
             people=len(people),
             frames_dropped_body=self._bad_body,
             tentative_joints=self._tentative,
+            stale_part_estimates=self._stale_inflated,
         )
 
     def process(self, frames: Iterable[SkeletonFrame], now: float | None = None) -> None:
@@ -320,6 +337,15 @@ class HumanStateEstimator:
             est.positions, tracked, reference, self.settings.bones_epsilon_m
         )
         self._bones_corrected += n_corr
+        inflation = None
+        bound = self.stale_parts
+        if bound is not None:
+            ages = person.bank.position_ages(tau)
+            stale = bound.stale(ages, tracked)
+            if stale.any():
+                trusted = person.bank.positions_at(bound.trusted_times(tau, ages, stale))
+                inflation = bound.inflation(ages, stale, pos, trusted)
+                self._stale_inflated += 1
         state = HumanState(
             t,
             True,
@@ -330,6 +356,7 @@ class HumanStateEstimator:
             est.omega,
             est.alpha,
             tracked,
+            inflation=inflation,
         )
         bounded = person.hidden_parts.bound(state)
         if bounded is not state:

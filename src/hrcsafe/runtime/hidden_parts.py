@@ -13,7 +13,11 @@ nearest tracked joint :math:`k^* = \\arg\\min_k L_{jk}` (position, velocity, acc
 bone rates) and sets its *inflation* to :math:`L_{jk^*} + m` (``margin``): the capsules at
 :math:`j` grow by it (:func:`~hrcsafe.human.state.inflated_radii`).  Each inflated capsule
 contains the true one (a capsule end moved by at most :math:`L` and its radius grown by
-:math:`L`), so the barrier keeps the robot away from wherever the hidden part can be.
+:math:`L`), so the barrier keeps the robot away from wherever the hidden part can be.  A
+tracked joint that is itself inflated by :math:`e_k` (a stale one,
+:mod:`hrcsafe.runtime.stale_parts`) bounds :math:`j` within :math:`L_{jk} + e_k`: the nearest
+joint is the one with the least :math:`L_{jk} + e_k`, and that sum plus :math:`m` is the
+inflation.
 
 This is the rule's liveness: it never stops the robot by itself.  The robot keeps working
 and only the barrier rows of the inflated capsules constrain it: a robot moving away from a
@@ -94,19 +98,20 @@ class HiddenPartBound:
 
     def bound(self, state: HumanState) -> HumanState:
         """``state`` with every hidden joint of the body placed at its nearest tracked joint
-        and inflated by the path length to it plus the margin (``state`` itself when nothing
-        is hidden, or nothing is tracked to bound from)."""
+        and inflated by the path length to it plus the margin plus the tracked joint's own
+        inflation (``state`` itself when nothing is hidden, or nothing is tracked to bound
+        from); the other joints keep their inflation."""
         valid = state.joint_valid
         hidden = self.body & ~valid
         if not hidden.any() or not valid.any():
             return state
         h = np.flatnonzero(hidden)
-        paths = np.where(valid[None, :], self.paths[h], np.inf)
+        # a tracked joint's own inflation (a stale one) carries over to a joint placed at it
+        paths = self.paths[h] if state.inflation is None else self.paths[h] + state.inflation
+        paths = np.where(valid[None, :], paths, np.inf)
         anchor = np.argmin(paths, axis=1)
-        inflation = np.zeros(valid.shape[0])
+        inflation = np.zeros(valid.shape[0]) if state.inflation is None else state.inflation.copy()
         inflation[h] = paths[np.arange(h.shape[0]), anchor] + self.margin
-        if state.inflation is not None:
-            inflation = np.maximum(inflation, state.inflation)
         arrays = {}
         for name in ("positions", "velocities", "accelerations", "quaternions", "omega", "alpha"):
             a = getattr(state, name).copy()

@@ -32,7 +32,7 @@ from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.clock import SimulatedClock
-from hrcsafe.runtime.controllers import CONTROLLERS, build_controller
+from hrcsafe.runtime.controllers import CONTROLLERS, build_controller, stale_part_bound
 from hrcsafe.runtime.estimator import PerceptionRecorder
 from hrcsafe.runtime.filter import Command
 from hrcsafe.runtime.runtime import CycleObserver, SafetyCycle, SafetyRuntime, Schedule
@@ -233,7 +233,13 @@ def simulate(
     )
     tracker = PathTracker(path, cset)
     percept: Perception = build_perception(
-        perception or scenario.tracking.mode, motion, skeleton, robot, scenario, cset.ds
+        perception or scenario.tracking.mode,
+        motion,
+        skeleton,
+        robot,
+        scenario,
+        cset.ds,
+        stale_part_bound(controller, cset),
     )
     arm = SimulatedRobot(
         q0, robot.q_lower, robot.q_upper, robot.qd_limit, watchdog_s=lset.watchdog_s

@@ -43,6 +43,7 @@ from hrcsafe.human.state import HumanState
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.runtime.calibration import calibrate_cell
 from hrcsafe.runtime.estimator import Calibration, HumanStateEstimator
+from hrcsafe.runtime.stale_parts import StalePartBound
 from hrcsafe.sim.cameras import (
     DEFAULT_CAMERA_TARGET,
     SECONDARY_NOISE_FACTOR,
@@ -269,6 +270,9 @@ class CameraPerception:
         Its ``[tracking]`` table and seed.
     ds : float
         The controller's :math:`D_s` [m] (for the hidden-body-part rule).
+    stale_parts : StalePartBound, optional
+        The estimator's inflation of stale joints (the controller's trusted age;
+        :meth:`StalePartBound.from_controller`).
     """
 
     mode = "cameras"
@@ -280,6 +284,7 @@ class CameraPerception:
         robot: RobotModel,
         scenario: Scenario,
         ds: float,
+        stale_parts: StalePartBound | None = None,
     ) -> None:
         self.motion = motion
         self.robot = robot
@@ -310,6 +315,7 @@ class CameraPerception:
             ds,
             self.cameras,
             sensor_offset_s=warmup,
+            stale_parts=stale_parts,
         )
         self._n_all = skeleton.n_joints * len(people_of(motion))  # everybody tracked
         self._est_t: list[float] = []
@@ -385,6 +391,7 @@ class CameraPerception:
             "bones_corrections": c.bones_corrections,
             "hidden_part_estimates": c.hidden_part_estimates,
             "tentative_joints": c.tentative_joints,
+            "stale_part_estimates": c.stale_part_estimates,
             "stuck_frames_dropped": dict(c.stuck_frames_dropped),
         }
 
@@ -396,10 +403,12 @@ def build_perception(
     robot: RobotModel,
     scenario: Scenario,
     ds: float,
+    stale_parts: StalePartBound | None = None,
 ) -> Perception:
-    """``ground_truth`` or ``cameras`` perception for a run (``ds``: the controller's D_s [m])."""
+    """``ground_truth`` or ``cameras`` perception for a run (``ds``: the controller's D_s [m];
+    ``stale_parts``: the estimator's inflation of stale joints, cameras only)."""
     if mode == "ground_truth":
         return GroundTruthPerception(motion, scenario.tracking.latency_s)
     if mode == "cameras":
-        return CameraPerception(motion, skeleton, robot, scenario, ds)
+        return CameraPerception(motion, skeleton, robot, scenario, ds, stale_parts)
     raise ConfigError("tracking.mode", mode, '"ground_truth" or "cameras"')

@@ -381,6 +381,31 @@ class TrackerBank:
         ``max_age`` [s] before ``t`` [s, the sensors' clock] (``(J,)``)."""
         return np.asarray(float(t) - self._state.t_acc[0] <= max_age, dtype=bool)
 
+    def position_ages(self, t: float) -> FloatArray:
+        """How old [s] each joint's position is at ``t`` [s, the sensors' clock]: ``t`` less the
+        capture stamp of the last frame whose position measurement it accepted (``(J,)``; inf
+        for a joint never measured)."""
+        return float(t) - self._state.t_acc[0]
+
+    def positions_at(self, times: FloatArray) -> FloatArray:
+        """Each joint's mean position [m] extrapolated from its filter time to a time of its
+        own, ``times`` ``(J,)`` [s, the sensors' clock] (earlier times go back along the same
+        constant-acceleration mean: :meth:`estimate`'s extrapolation); ``(J, 3)``."""
+        s = self._state
+        n = self._n
+        times = np.asarray(times, dtype=float)
+        if times.shape != (n,) or not np.isfinite(times).all():
+            raise ValueError(f"times must be {n} finite numbers [s], not shape {times.shape}")
+        out = np.empty((n, 3))
+        xl = np.empty((n, lkf.STATE_DIM))
+        xe = np.empty((n, qekf.STATE_DIM))
+        jv = np.empty(n, dtype=bool)
+        for t in np.unique(times):
+            _kernels.estimate_kernel(s.lx, s.ex, s.t_f, s.t_acc, float(t), math.inf, xl, xe, jv)
+            at = times == t
+            out[at] = xl[at, 0:3]
+        return out
+
     # ------------------------------------------------------------------ checks
 
     def _reset_counters(self) -> None:
