@@ -1,9 +1,10 @@
-"""Stale body parts: a joint older than the trusted age is inflated by where the person can be.
+"""Old and restarted tracks: what the estimator gives of a person its data says little about.
 
 The braking check grows every body part by v_H T_r, trusting the tracked position to be at most
 T_r old; the tracker extrapolates a joint for up to its timeout (0.2 s) after its measurements
-stop.  The bound must contain every place a body part moving at up to v_H can be whatever the
-age, and leave fresh joints alone.
+stop.  The stale-part bound must contain every place a body part moving at up to v_H can be
+whatever the age, and leave fresh joints alone.  A person none of whose joints is confirmed yet
+(just seen, or every track restarted after a timeout) must not vanish from the estimate.
 """
 
 from __future__ import annotations
@@ -251,3 +252,38 @@ def test_the_bound_is_recorded_for_a_replay(ur5: RobotModel) -> None:
     old = {k: v for k, v in meta.items() if k != "stale_parts"}
     assert estimator_of(old, ur5).stale_parts is None
     assert json.loads(meta["stale_parts"]) is None
+
+
+# ---------------------------------------------------------------------------- tracks restarted
+
+
+def test_a_person_whose_every_track_restarted_is_not_invisible(ur5: RobotModel) -> None:
+    """The camera goes dark for 0.3 s (beyond the 0.2 s timeout: the robot brakes) and comes
+    back: every joint's track restarts, none is confirmed yet.  The person must be in the
+    estimate from the first frame back, where the camera sees them (they were invisible to the
+    filter for the next four frames, and the robot free to move, before)."""
+    frames = [f for f in _frames(1.5) if not 0.7 <= f.stamp < 1.0]
+    est = _estimator(ur5, StalePartBound(V_H, T_R))
+    back = [f for f in frames if f.stamp >= 1.0]
+    est.process([f for f in frames if f.stamp < 1.0], now=0.7)
+    assert not est.estimate(0.95, Q0).valid  # timed out: the filter brakes
+    for k, f in enumerate(back[:6]):
+        est.process([f], now=f.arrival)
+        s = est.estimate(f.stamp, Q0)
+        assert s.valid and s.joint_valid.all(), k
+        np.testing.assert_allclose(s.positions, f.positions, rtol=0, atol=0.02)
+    assert est.counters.tentative_joints == 0
+
+
+def test_a_new_person_counts_from_their_first_frame(ur5: RobotModel) -> None:
+    frames = _frames(1.0)
+    est = _estimator(ur5, None)
+    est.process(frames, now=frames[-1].arrival)
+    t = frames[-1].stamp
+    near = np.array([0.5, 0.0, 0.4]) + (P0 - P0.mean(axis=0))  # the same build
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (J, 1))
+    est.process([SkeletonFrame("cam", t, near, q, np.ones(J, bool), t + LATENCY, body=1)], t)
+    s = est.estimate(t, Q0)
+    assert s.valid and s.positions.shape == (2 * J, 3)
+    assert s.joint_valid.all()
+    np.testing.assert_allclose(s.positions[J:], near, rtol=0, atol=1e-9)

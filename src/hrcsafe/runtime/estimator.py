@@ -19,7 +19,10 @@ acts on, at the runtime's time ``t``:
    gated, and an outlier can start a track far from the body.  A tentative joint is treated as
    hidden (step 4), so that Skeleton Bones never moves the confirmed joints of its subtree to
    it (measured on an ``around`` run: a pelvis re-initialised 0.82 m off moved the whole upper
-   body 0.68 m, and the arm started moving into the hand it no longer saw).
+   body 0.68 m, and the arm started moving into the hand it no longer saw).  A person with no
+   confirmed joint at all (just seen, or every track restarted) is taken as the tentative
+   joints give them: there is nothing else to bound them from, and a person who appears next
+   to the robot must not be invisible until the gates have confirmed them.
 4. **Hidden body parts** (:mod:`hrcsafe.runtime.hidden_parts`).  A joint of the person's body
    that no camera gives (hidden from every camera, e.g. the far arm behind the torso when one
    camera is lost, or never seen at all) is placed at its nearest tracked joint and inflated
@@ -330,6 +333,11 @@ class HumanStateEstimator:
         # follow) is treated as hidden: its track may have started on an outlier, and Skeleton
         # Bones would move the confirmed joints of its subtree to it
         tracked = est.joint_valid & person.bank.confirmed()
+        if not tracked.any():
+            # nobody confirmed yet (a person just seen, or every track restarted): the
+            # tentative joints are all there is of them; hiding them would let the robot run
+            # into a person who appears next to it (no confirmed joint for Bones to move)
+            tracked = est.joint_valid
         self._tentative += int(np.count_nonzero(est.joint_valid & ~tracked))
         fresh = tracked & person.bank.fresh(tau, BONE_SAMPLE_AGE_S)
         reference = person.bone_lengths.update(t, est.positions, fresh)
