@@ -9,6 +9,7 @@ whatever the age, and leave fresh joints alone.  A person none of whose joints i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -261,18 +262,27 @@ def test_a_person_whose_every_track_restarted_is_not_invisible(ur5: RobotModel) 
     """The camera goes dark for 0.3 s (beyond the 0.2 s timeout: the robot brakes) and comes
     back: every joint's track restarts, none is confirmed yet.  The person must be in the
     estimate from the first frame back, where the camera sees them (they were invisible to the
-    filter for the next four frames, and the robot free to move, before)."""
+    filter for the next four frames, and the robot free to move, before).  The frame that
+    restarts the tracks has an outlier pelvis 0.8 m off: Skeleton Bones does not drag the rest
+    of the body to it, and once the others are confirmed it is bounded from them."""
     frames = [f for f in _frames(1.5) if not 0.7 <= f.stamp < 1.0]
     est = _estimator(ur5, StalePartBound(V_H, T_R))
     back = [f for f in frames if f.stamp >= 1.0]
+    truth = [f.positions for f in back]
+    p = back[0].positions.copy()
+    p[0] += [0.0, 0.8, 0.0]
+    back[0] = dataclasses.replace(back[0], positions=p)
     est.process([f for f in frames if f.stamp < 1.0], now=0.7)
     assert not est.estimate(0.95, Q0).valid  # timed out: the filter brakes
-    for k, f in enumerate(back[:6]):
+    for k, f in enumerate(back[:8]):
         est.process([f], now=f.arrival)
         s = est.estimate(f.stamp, Q0)
         assert s.valid and s.joint_valid.all(), k
-        np.testing.assert_allclose(s.positions, f.positions, rtol=0, atol=0.02)
-    assert est.counters.tentative_joints == 0
+        np.testing.assert_allclose(s.positions[1:], truth[k][1:], rtol=0, atol=0.02)
+        if k >= EstimatorSettings().gates.warmup_updates:  # the others confirmed
+            infl = 0.0 if s.inflation is None else float(s.inflation[0])
+            assert np.linalg.norm(s.positions[0] - truth[k][0]) <= infl + 0.02, k
+    assert est.counters.bones_corrections == 0
 
 
 def test_a_new_person_counts_from_their_first_frame(ur5: RobotModel) -> None:

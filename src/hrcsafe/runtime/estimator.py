@@ -21,8 +21,9 @@ acts on, at the runtime's time ``t``:
    it (measured on an ``around`` run: a pelvis re-initialised 0.82 m off moved the whole upper
    body 0.68 m, and the arm started moving into the hand it no longer saw).  A person with no
    confirmed joint at all (just seen, or every track restarted) is taken as the tentative
-   joints give them: there is nothing else to bound them from, and a person who appears next
-   to the robot must not be invisible until the gates have confirmed them.
+   joints give them, without Skeleton Bones: there is nothing else to bound them from, and a
+   person who appears next to the robot must not be invisible until the gates have confirmed
+   them.
 4. **Hidden body parts** (:mod:`hrcsafe.runtime.hidden_parts`).  A joint of the person's body
    that no camera gives (hidden from every camera, e.g. the far arm behind the torso when one
    camera is lost, or never seen at all) is placed at its nearest tracked joint and inflated
@@ -332,18 +333,21 @@ class HumanStateEstimator:
         # a tentative joint (re-initialised, not yet confirmed by the gated measurements that
         # follow) is treated as hidden: its track may have started on an outlier, and Skeleton
         # Bones would move the confirmed joints of its subtree to it
-        tracked = est.joint_valid & person.bank.confirmed()
-        if not tracked.any():
-            # nobody confirmed yet (a person just seen, or every track restarted): the
-            # tentative joints are all there is of them; hiding them would let the robot run
-            # into a person who appears next to it (no confirmed joint for Bones to move)
-            tracked = est.joint_valid
-        self._tentative += int(np.count_nonzero(est.joint_valid & ~tracked))
-        fresh = tracked & person.bank.fresh(tau, BONE_SAMPLE_AGE_S)
+        confirmed = est.joint_valid & person.bank.confirmed()
+        fresh = confirmed & person.bank.fresh(tau, BONE_SAMPLE_AGE_S)
         reference = person.bone_lengths.update(t, est.positions, fresh)
-        pos, n_corr = correct_bones(
-            est.positions, tracked, reference, self.settings.bones_epsilon_m
-        )
+        if confirmed.any():
+            tracked = confirmed
+            pos, n_corr = correct_bones(
+                est.positions, tracked, reference, self.settings.bones_epsilon_m
+            )
+        else:
+            # nobody confirmed yet (a person just seen, or every track restarted): the
+            # tentative joints are all there is of them, as measured (hiding them would let
+            # the robot run into a person who appears next to it; Skeleton Bones would drag
+            # the others to an outlier among them)
+            tracked, pos, n_corr = est.joint_valid, est.positions, 0
+        self._tentative += int(np.count_nonzero(est.joint_valid & ~tracked))
         self._bones_corrected += n_corr
         inflation = None
         bound = self.stale_parts
