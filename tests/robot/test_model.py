@@ -148,3 +148,84 @@ def test_any_urdf_with_a_capsule_file(tmp_path) -> None:
     bad.write_text("<robot name='x'><link name=")
     with pytest.raises(RobotModelError, match="cannot read URDF"):
         RM.from_urdf(bad, caps)
+
+
+def _speed_ratio_worst(model: RobotModel, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Over random poses within the limits and single-joint motions: the largest speed of each
+    capsule's axis end points per unit joint speed ``(capsules, nv)``."""
+    worst = np.zeros((model.capsules.n, model.nv))
+    for _ in range(n):
+        q = rng.uniform(model.q_lower, model.q_upper)
+        for k in range(model.nv):
+            qd = np.zeros(model.nv)
+            qd[k] = 1.0
+            kin = model.kinematics(q, qd)
+            for pts in (kin.capsule_a, kin.capsule_b):
+                v = np.linalg.norm(kin.point_velocities(pts), axis=1)
+                worst[:, k] = np.maximum(worst[:, k], v)
+    return worst
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_the_lever_bound_bounds_every_point_speed_in_every_pose(name: str, request) -> None:
+    """``lever_bound`` against sampling: no pose within the limits moves a capsule's axis end
+    point faster per unit joint speed, and a combined motion is bounded by the sum; zero where
+    the joint does not move the capsule.  (A bound taken from the pose q = 0, as the braking
+    check used, is not one: the UR5's tool point comes 0.997 m from its shoulder's axis,
+    0.93 m from the base at q = 0.)"""
+    model: RobotModel = request.getfixturevalue(name)
+    L = model.lever_bound
+    np.testing.assert_array_equal(L > 0.0, model.chain_mask)
+    rng = np.random.default_rng(8)
+    worst = _speed_ratio_worst(model, rng, 300)
+    assert np.all(worst <= L + 1e-12)
+    for _ in range(200):
+        q = rng.uniform(model.q_lower, model.q_upper)
+        qd = rng.uniform(-2.0, 2.0, model.nv)
+        kin = model.kinematics(q, qd)
+        bound = L @ np.abs(qd)
+        for pts in (kin.capsule_a, kin.capsule_b):
+            assert np.all(np.linalg.norm(kin.point_velocities(pts), axis=1) <= bound + 1e-12)
+    if name == "ur5":
+        a, b = model.capsules_at(np.zeros(model.nq))
+        at_zero = float(np.linalg.norm(np.concatenate([a, b]), axis=1).max())
+        assert worst[:, 1].max() > at_zero + 0.05
+
+
+def test_the_lever_bound_of_a_prismatic_joint(tmp_path) -> None:
+    """A base rotation carrying a 0.5 m prismatic stroke: the stroke adds its travel to the
+    lever of the rotation, and moves every point at the joint's own speed."""
+    urdf = tmp_path / "rp.urdf"
+    urdf.write_text(
+        """<robot name="rp">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="j2" type="prismatic"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.3 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.5" effort="10" velocity="1"/></joint>
+  <joint name="t" type="fixed"><parent link="l2"/><child link="tool"/>
+    <origin xyz="0.2 0 0"/></joint>
+</robot>"""
+    )
+    caps = tmp_path / "rp.toml"
+    caps.write_text(
+        """robot = "rp"
+end_effector_frame = "tool"
+
+[[capsules]]
+name = "arm"
+joint = "j2"
+a = [0.0, 0.0, 0.0]
+b = [0.2, 0.0, 0.0]
+radius = 0.05
+barrier = true
+"""
+    )
+    model = RobotModel.from_urdf(urdf, caps)
+    np.testing.assert_allclose(model.lever_bound, [[0.2 + 0.5 + 0.3, 1.0]], rtol=0, atol=1e-12)
+    worst = _speed_ratio_worst(model, np.random.default_rng(9), 100)
+    assert np.all(worst <= model.lever_bound + 1e-12)
+    np.testing.assert_allclose(worst[0, 1], 1.0, rtol=0, atol=1e-12)
+    assert worst[0, 0] > 0.9  # the stroke out: 0.3 + 0.5 + 0.2 m from the axis

@@ -158,7 +158,7 @@ def test_the_clearance_is_the_reference_sweep_less_the_growth_at_each_instant(
         qd1 = qd + qdd * 0.002
         traj, t_stop = check.braking_trajectory(q1, qd1)
         step = t_stop / 6
-        between = 0.5 * step * (ur5.chain_mask @ np.abs(qd1)) * check.reach
+        between = 0.5 * step * (ur5.lever_bound @ np.abs(qd1))
         prox, dist = SK.capsule_proximal, SK.capsule_distal
         hr = inflated_radii(SK.capsule_radius, prox, dist, human)
         best = np.inf

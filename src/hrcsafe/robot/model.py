@@ -166,6 +166,56 @@ class RobotKinematics(NamedTuple):
         return self.link_drift_origin + cross(self.link_drift_alpha, r) + cross(w, cross(w, r))
 
 
+def _lever_bound(
+    model: pin.Model,
+    capsules: CapsuleSet,
+    chain_mask: NDArray[np.bool_],
+    q_lower: FloatArray,
+    q_upper: FloatArray,
+) -> FloatArray:
+    r""":attr:`RobotModel.lever_bound`: a point :math:`p` of capsule :math:`i` moves at
+    :math:`\lVert \dot p\rVert \le \sum_k |\dot q_k|\, L_{ik}`.
+
+    A revolute joint :math:`k` moves :math:`p` at :math:`|\dot q_k|` times its distance from
+    the joint's axis, at most :math:`\lVert p - o_k\rVert`.  From joint :math:`k`'s frame to
+    the capsule's parent joint :math:`J` the chain adds each joint's placement in its parent,
+    :math:`t_j` (rotated, not lengthened), a prismatic joint of the chain its travel as well,
+    and the capsule its end point :math:`p_{loc}` in :math:`J`'s frame, so
+
+    .. math::
+
+        L_{ik} = \sum_{j \in (k, J]} \big(\lVert t_j\rVert + s_j\big) +
+        \max(\lVert a_{loc}\rVert, \lVert b_{loc}\rVert)
+
+    (:math:`s_j = \max(|q_{lo,j}|, |q_{up,j}|)` for a prismatic joint, 0 otherwise) in every
+    configuration; a prismatic joint :math:`k` moves every point at :math:`|\dot q_k|`
+    (:math:`L_{ik} = 1`).  A bound from the joint placements, not from one pose: the distance
+    from the base at ``q = 0`` is not one (the UR5's tool tip comes 0.997 m from its shoulder's
+    axis in some poses, 0.93 m from the base at ``q = 0``).
+    """
+    out = np.zeros(chain_mask.shape)
+    for i, jid in enumerate(capsules.joint_ids.tolist()):
+        ends = np.linalg.norm([capsules.a_local[i], capsules.b_local[i]], axis=1)
+        # walk from the capsule's joint toward the base, summing the path below each joint
+        path = float(ends.max())
+        j = int(jid)
+        while j > 0:
+            joint = model.joints[j]
+            if joint.nv != 1:
+                raise RobotModelError(
+                    f"joint {model.names[j]!r} ({joint.shortname()}) has {joint.nv} degrees of "
+                    "freedom: only arms with 1-DoF revolute or prismatic joints are supported"
+                )
+            prismatic = joint.shortname().startswith("JointModelP")  # PX, PY, PZ, unaligned
+            iv = joint.idx_v
+            out[i, iv] = 1.0 if prismatic else path
+            path += float(np.linalg.norm(model.jointPlacements[j].translation))
+            if prismatic:
+                path += float(max(abs(q_lower[iv]), abs(q_upper[iv])))
+            j = int(model.parents[j])
+    return np.where(chain_mask, out, 0.0)
+
+
 class RobotModel:
     """A serial arm with link capsules.
 
@@ -179,6 +229,15 @@ class RobotModel:
         Name of the end-effector frame.
     name : str
         Robot name (for messages and reports).
+
+    Attributes
+    ----------
+    chain_mask : BoolArray, shape (n, nv)
+        The joints that move each capsule (its parent joint's ancestors, itself included).
+    lever_bound : FloatArray, shape (n, nv)
+        :math:`L_{ik}`: how fast any point of capsule ``i``'s axis can move per unit speed of
+        joint ``k``, in any configuration within the position limits [m/rad; 1 for a
+        prismatic joint; 0 where the joint does not move the capsule] (:func:`_lever_bound`).
     """
 
     def __init__(self, model: pin.Model, capsules: CapsuleSet, ee_frame: str, name: str) -> None:
@@ -222,6 +281,7 @@ class RobotModel:
             self._ee_mask[iv : iv + model.joints[j].nv] = True
             j = model.parents[j]
         self._views = _pinocchio_views(model, self.data)
+        self.lever_bound = _lever_bound(model, capsules, mask, self.q_lower, self.q_upper)
 
     def _rebuild_views(self) -> _PinocchioViews:
         """New views after ``self.data`` was replaced (they must read the current Data)."""

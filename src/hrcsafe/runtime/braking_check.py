@@ -10,8 +10,9 @@ the QP's rows or of the barrier kernel):
 2. from there, every joint braking at the deceleration :math:`a` until it stops
    (:math:`T_k = |\dot q_{1,k}|/a`, standstill at :math:`T_s = \max_k T_k`), sampled at
    ``samples + 1`` instants; between two samples a point of capsule :math:`i` is at most
-   :math:`\tfrac12\Delta\tau\, \sum_{k \in c(i)} |\dot q_{1,k}|\, R` from the nearer sample
-   (:math:`c(i)` the joints that move it, ``R`` the arm's reach), by which the capsule is grown;
+   :math:`\tfrac12\Delta\tau\, \sum_k |\dot q_{1,k}|\, L_{ik}` from the nearer sample
+   (:math:`L_{ik}`, :attr:`~hrcsafe.robot.model.RobotModel.lever_bound`: how fast joint
+   :math:`k` can move a point of capsule :math:`i`, in any pose), by which the capsule is grown;
 3. where each body part can be at each sample's instant :math:`\tau_j`: its tracked capsule
    (inflated for hidden parts) grown by :math:`v_H\,(T_r + \Delta t + \tau_j +
    \Delta\tau/2)` (at most :math:`v_H\,(T_r + \Delta t + T_s)`), the speed bound
@@ -111,16 +112,9 @@ class BrakingCheck:
         self.samples = samples
         self._frac = np.linspace(0.0, 1.0, samples + 1)
         self._frac_mid = np.minimum(self._frac + 0.5 / samples, 1.0)
-        self._chain_t = np.ascontiguousarray(robot.chain_mask.T, dtype=np.float64)
+        self._lever_t = np.ascontiguousarray(robot.lever_bound.T, dtype=np.float64)
         self._last: tuple[HumanState, Any] | None = None
         self._indices: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]] = {}
-        # the arm's reach from its base, taken at q = 0 (the UR arms' stretched pose: their
-        # farthest capsule end point); for an arm whose q = 0 is folded this underestimates the
-        # reach, and a bound from the joint placements would be the general one
-        a, b = robot.capsules_at(np.zeros(robot.nq))
-        self.reach = float(np.linalg.norm(np.concatenate([a, b]), axis=1).max()) + float(
-            robot.capsules.radius.max()
-        )
 
     def braking_trajectory(self, q1: FloatArray, qd1: FloatArray) -> tuple[FloatArray, float]:
         """Joint positions ``(samples + 1, nv)`` [rad] of braking from ``(q1, qd1)`` at the
@@ -227,7 +221,7 @@ class BrakingCheck:
         step = t_stop / self.samples
         # how far a capsule's points can move between two samples (half of it: the nearer
         # sample), from the speeds of the joints that move it
-        between = ((0.5 * self.reach) * step)[:, None] * (np.abs(qd1) @ self._chain_t)
+        between = (0.5 * step)[:, None] * (np.abs(qd1) @ self._lever_t)
         # at sample j the arm is within `between` of where it is at any instant up to half a
         # step later, when a body part has moved at most v_H (T_r + dt + tau_j + step / 2)
         # (the growth is the same for every body part at a sample: it comes off the distance)
