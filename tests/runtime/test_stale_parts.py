@@ -123,7 +123,7 @@ def test_the_inflated_joint_contains_every_place_the_body_part_can_be(
 
 
 def test_the_bound_refuses_bad_settings_and_follows_the_controller() -> None:
-    for v, t in ((-1.0, 0.1), (2.0, float("nan")), (float("inf"), 0.1)):
+    for v, t in ((-1.0, 0.1), (2.0, float("nan")), (float("inf"), 0.1), (True, 0.1)):
         with pytest.raises(ValueError, match="finite number >= 0"):
             StalePartBound(v, t)
     b = StalePartBound.from_controller(ControllerSettings())

@@ -54,7 +54,8 @@ class StalePartBound:
 
     def __init__(self, human_speed: float, trusted_age_s: float) -> None:
         for name, v in (("human_speed", human_speed), ("trusted_age_s", trusted_age_s)):
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
+            ok = isinstance(v, int | float) and not isinstance(v, bool)
+            if not (ok and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0, not {v!r}")
         self.human_speed = float(human_speed)
         self.trusted_age_s = float(trusted_age_s)

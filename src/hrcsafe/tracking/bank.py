@@ -395,7 +395,10 @@ class TrackerBank:
         n = self._n
         times = np.asarray(times, dtype=float)
         if times.shape != (n,) or not np.isfinite(times).all():
-            raise ValueError(f"times must be {n} finite numbers [s], not shape {times.shape}")
+            raise ValueError(
+                f"times must be {n} finite numbers [s] (one per joint), not an array of shape "
+                f"{times.shape} with {int(np.count_nonzero(~np.isfinite(times)))} non-finite"
+            )
         out = np.empty((n, 3))
         xl = np.empty((n, lkf.STATE_DIM))
         xe = np.empty((n, qekf.STATE_DIM))
