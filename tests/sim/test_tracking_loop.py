@@ -30,7 +30,9 @@ def test_demo_with_cameras_is_safe_and_reports_tracking(demo) -> None:
 
 
 def test_losing_both_cameras_stops_the_robot(demo) -> None:
-    """Both cameras give nothing in [1.0, 2.0) s: after the timeout the robot brakes to rest."""
+    """Both cameras give nothing in [1.0, 2.0) s: once the data is older than the braking check
+    trusts (``reaction_time``, 0.1 s) the stale joints grow and the check brakes, at the latest
+    the timeout does; the robot is at rest until the data comes back."""
     tracking = {
         "mode": "cameras",
         "cameras": [
@@ -46,8 +48,12 @@ def test_losing_both_cameras_stops_the_robot(demo) -> None:
     assert 0.8 <= s["tracker_invalid_s"] <= 1.2
     log = r.log
     # (the braking check also brakes now and then: the brakes of the loss are those after 1 s)
-    braking = log.ct[(log.mode == "brake") & (log.ct >= 1.0) & (log.ct < 2.0)]
-    assert braking.min() == pytest.approx(1.0 + 0.2, abs=0.08)  # loss start + timeout (+latency)
+    loss = (log.ct >= 1.0) & (log.ct < 2.0)
+    braking = log.ct[(log.mode == "brake") & loss]
+    # not before the data is older than reaction_time, not after loss start + timeout + latency
+    assert 1.0 + 0.1 - 0.05 <= braking.min() <= 1.0 + 0.2 + 0.08
+    # and from then on the robot brakes until the data comes back
+    assert np.all(log.mode[loss & (log.ct >= braking.min())] == "brake")
     # the robot is at rest before the data comes back, and nothing non-finite was commanded
     k = np.searchsorted(log.t, braking.min() + 0.5)
     k_end = np.searchsorted(log.t, 2.0)
