@@ -17,6 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hrcsafe.errors import ConfigError
 from hrcsafe.human.bones import BoneReference
 from hrcsafe.human.skeleton import default_skeleton
 from hrcsafe.human.state import HumanState
@@ -253,6 +254,10 @@ def test_the_bound_is_recorded_for_a_replay(ur5: RobotModel) -> None:
     old = {k: v for k, v in meta.items() if k != "stale_parts"}
     assert estimator_of(old, ur5).stale_parts is None
     assert json.loads(meta["stale_parts"]) is None
+    # a malformed record is refused, naming the record
+    for bad in ("{", '{"human_speed": 2.0}', '{"human_speed": -1, "trusted_age_s": 0.1}', "[1]"):
+        with pytest.raises(ConfigError, match="hrcsafe.perception"):
+            estimator_of({**meta, "stale_parts": bad}, ur5)
 
 
 # ---------------------------------------------------------------------------- tracks restarted

@@ -332,7 +332,10 @@ def estimator_of(meta: dict[str, str], robot: RobotModel) -> HumanStateEstimator
         if isinstance(exc, ConfigError):
             raise
         raise ConfigError(
-            PERCEPTION_RECORD, sorted(meta), "calibration, estimator_settings, sensor_offset_s, ds"
+            PERCEPTION_RECORD,
+            sorted(meta),
+            "calibration, estimator_settings, sensor_offset_s, ds and optionally stale_parts "
+            "(null or {human_speed, trusted_age_s}, numbers >= 0)",
         ) from exc
     return HumanStateEstimator(
         skeleton,
