@@ -256,7 +256,7 @@ def test_the_bound_is_recorded_for_a_replay(ur5: RobotModel) -> None:
     assert json.loads(meta["stale_parts"]) is None
     # a malformed record is refused, naming the record
     for bad in ("{", '{"human_speed": 2.0}', '{"human_speed": -1, "trusted_age_s": 0.1}', "[1]"):
-        with pytest.raises(ConfigError, match="hrcsafe.perception"):
+        with pytest.raises(ConfigError, match=r"hrcsafe\.perception"):
             estimator_of({**meta, "stale_parts": bad}, ur5)
 
 
