@@ -96,10 +96,28 @@ def state_of(positions: np.ndarray, hidden: list[str] | np.ndarray = ()) -> Huma
     )
 
 
+#: tau of a never-measured bone bounded from its mirror bone
+TOLERANCE = EstimatorSettings().mirror_bone_tolerance
+
+
+def unknown_bound(lengths: np.ndarray, tolerance: float = TOLERANCE) -> np.ndarray:
+    """Per bone, what the rule takes for it: the measured length, else (1 + tau) times the
+    measured mirror bone (``l_`` <-> ``r_`` by name) up to the adult maximum, else the maximum."""
+    names = SK.joint_names
+    bone = np.where(np.isfinite(lengths), lengths, MAX_BONE)
+    for j, n in enumerate(names):
+        other = {"l_": "r_", "r_": "l_"}.get(n[:2], "") + n[2:]
+        if not np.isfinite(lengths[j]) and other in names:
+            m = lengths[names.index(other)]
+            if np.isfinite(m):
+                bone[j] = min(MAX_BONE[j], (1.0 + tolerance) * m)
+    return bone
+
+
 def bfs_path_lengths(skeleton: Skeleton, lengths: np.ndarray) -> np.ndarray:
     """Brute force: from every joint, a breadth-first walk of the undirected parent tree."""
     n = skeleton.n_joints
-    bone = np.where(np.isfinite(lengths), lengths, MAX_BONE)
+    bone = unknown_bound(lengths)
     nbrs: list[list[tuple[int, float]]] = [[] for _ in range(n)]
     for j, parent in enumerate(skeleton.parents.tolist()):
         if parent >= 0:
@@ -157,10 +175,57 @@ def test_path_lengths_are_the_brute_force_tree_distances() -> None:
     np.testing.assert_allclose(L[IDX["l_knee"], IDX["pelvis"]], 0.55, rtol=0, atol=1e-12)
     unknown = REF.copy()
     unknown[IDX["l_knee"]] = np.nan
-    L = bone_path_lengths(SK, BoneReference(unknown, SK))
+    both = unknown.copy()
+    both[IDX["r_knee"]] = np.nan  # and its mirror: the adult maximum
+    L = bone_path_lengths(SK, BoneReference(both, SK))
     np.testing.assert_allclose(
         L[IDX["l_ankle"], IDX["pelvis"]], 0.1 + MAX_BONE[IDX["l_knee"]] + 0.42, rtol=0, atol=1e-12
     )
+
+
+def test_a_bone_never_measured_is_bounded_from_its_mirror_bone() -> None:
+    unknown = REF.copy()
+    unknown[[IDX["l_hip"], IDX["r_elbow"]]] = np.nan
+    L = bone_path_lengths(SK, BoneReference(unknown, SK), 0.1)
+    # the far hip from the near one's 0.1 m (not the 0.15 m maximum), the upper arm likewise
+    np.testing.assert_allclose(L[IDX["l_hip"], IDX["pelvis"]], 0.11, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(L[IDX["r_elbow"], IDX["r_shoulder"]], 0.308, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(L[IDX["l_knee"], IDX["pelvis"]], 0.11 + 0.45, rtol=0, atol=1e-12)
+    # tau = 0: the mirror's length itself; never beyond the adult maximum
+    L0 = bone_path_lengths(SK, BoneReference(unknown, SK), 0.0)
+    np.testing.assert_allclose(L0[IDX["l_hip"], IDX["pelvis"]], 0.1, rtol=0, atol=1e-12)
+    L1 = bone_path_lengths(SK, BoneReference(unknown, SK), 1.0)
+    np.testing.assert_allclose(
+        L1[IDX["l_hip"], IDX["pelvis"]], MAX_BONE[IDX["l_hip"]], rtol=0, atol=1e-12
+    )
+    # a measured bone keeps its own length whatever its mirror
+    np.testing.assert_allclose(L[IDX["r_hip"], IDX["pelvis"]], 0.1, rtol=0, atol=1e-12)
+    # a skeleton without mirrors: the maximum
+    plain = dataclasses.replace(SK, mirror=None)
+    Lp = bone_path_lengths(plain, BoneReference(unknown, plain), 0.1)
+    np.testing.assert_allclose(
+        Lp[IDX["l_hip"], IDX["pelvis"]], MAX_BONE[IDX["l_hip"]], rtol=0, atol=1e-12
+    )
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match="mirror_bone_tolerance"):
+            bone_path_lengths(SK, BONES, bad)
+
+
+def test_the_estimator_bounds_hidden_parts_with_its_mirror_tolerance() -> None:
+    unknown = REF.copy()
+    unknown[IDX["l_hip"]] = np.nan
+    for tau in (0.0, 0.25):
+        est = HumanStateEstimator(
+            SK,
+            RobotModel.load("ur5"),
+            Calibration({"cam": FusionCamera()}, BoneReference(unknown, SK), np.ones(J, bool)),
+            EstimatorSettings(mirror_bone_tolerance=tau),
+            0.1,
+        )
+        paths = est._people[0].hidden_parts.paths
+        np.testing.assert_allclose(
+            paths[IDX["l_hip"], IDX["pelvis"]], (1 + tau) * 0.1, rtol=0, atol=1e-12
+        )
 
 
 def test_a_bone_tree_that_is_not_connected_is_refused() -> None:
@@ -227,9 +292,9 @@ def test_inflated_capsules_contain_the_true_capsules(
     lengths = rng.uniform(0.03, 0.55, J)  # the true bones
     ref = lengths.copy()
     ref[0] = np.nan
-    unknown = rng.random(J) < p_unknown  # unknown: at most the adult maximum long
-    lengths[unknown] = rng.uniform(0.0, 1.0, unknown.sum()) * MAX_BONE[unknown]
+    unknown = rng.random(J) < p_unknown  # unknown: at most what the rule takes for it long
     ref[unknown] = np.nan
+    lengths[unknown] = rng.uniform(0.0, 1.0, unknown.sum()) * unknown_bound(ref)[unknown]
     dirs = rng.normal(size=(J, 3))
     true_p = walk_tree(rng.uniform(-2.0, 2.0, 3), dirs, lengths)
     check_bound(true_p, np.array(hidden), ref, margin)

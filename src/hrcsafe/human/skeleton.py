@@ -50,6 +50,11 @@ class Skeleton:
         Per joint, the longest the bone ending at it can be on an adult [m] (0 at the root): the
         bound the hidden-body-part rule uses for a bone never measured at set-up.  ``None``:
         :data:`DEFAULT_MAX_BONE_M` for every bone.
+    mirror : IntArray, shape (J,), optional
+        Per joint, the joint on the other side of the body (``l_hip`` for ``r_hip``), -1 for a
+        joint without one (the spine, the head).  A mirrored pair's parents are the same joint
+        or mirror each other, so the bones ending at the two are mirror bones.  ``None``: no
+        joint has a mirror.
     """
 
     joint_names: tuple[str, ...]
@@ -59,6 +64,7 @@ class Skeleton:
     capsule_distal: IntArray
     capsule_radius: FloatArray
     max_bone_m: FloatArray | None = None
+    mirror: IntArray | None = None
 
     def max_bone_lengths(self) -> FloatArray:
         """:attr:`max_bone_m`, or :data:`DEFAULT_MAX_BONE_M` per bone when it is not given
@@ -66,6 +72,12 @@ class Skeleton:
         if self.max_bone_m is not None:
             return np.asarray(self.max_bone_m, dtype=float)
         return np.where(self.parents >= 0, DEFAULT_MAX_BONE_M, 0.0)
+
+    def mirror_joints(self) -> IntArray:
+        """:attr:`mirror`, or -1 for every joint when it is not given."""
+        if self.mirror is not None:
+            return np.asarray(self.mirror, dtype=np.int64)
+        return np.full(len(self.joint_names), -1, dtype=np.int64)
 
     @property
     def n_joints(self) -> int:
@@ -180,6 +192,7 @@ def _parse_skeleton(text: str, source: str) -> Skeleton:
         parents.append(names.index(parent))
     if parents.count(-1) != 1 or parents[0] != -1:
         raise ConfigError(f"{source}:joints", parents, "exactly one root, listed first")
+    mirror = _parse_mirrors(joints, names, parents, source)
     cnames, prox, dist, rad = [], [], [], []
     for c in capsules:
         for key in ("proximal", "distal"):
@@ -200,4 +213,36 @@ def _parse_skeleton(text: str, source: str) -> Skeleton:
         capsule_distal=np.asarray(dist, dtype=np.int64),
         capsule_radius=np.asarray(rad, dtype=np.float64),
         max_bone_m=np.asarray(max_bone, dtype=np.float64),
+        mirror=mirror,
     )
+
+
+def _parse_mirrors(
+    joints: list[dict[str, object]], names: tuple[str, ...], parents: list[int], source: str
+) -> IntArray:
+    """The joints' ``mirror`` keys as a symmetric index array (-1: no mirror), checked: a
+    mirror is another joint, not the root, named once, and the pair's parents are the same
+    joint or mirror each other."""
+    mirror = np.full(len(names), -1, dtype=np.int64)
+    for k, j in enumerate(joints):
+        other = j.get("mirror")
+        if other is None:
+            continue
+        key = f"{source}:joints.{names[k]}.mirror"
+        if not isinstance(other, str) or other not in names or other == names[k]:
+            raise ConfigError(key, other, "the name of another joint")
+        m = names.index(other)
+        if parents[k] < 0 or parents[m] < 0:
+            raise ConfigError(key, other, "a joint other than the root (the root has no bone)")
+        if mirror[k] >= 0 or mirror[m] >= 0:
+            raise ConfigError(key, other, "a joint in no other mirrored pair (each pair once)")
+        mirror[k], mirror[m] = m, k
+    for k, m in enumerate(mirror.tolist()):
+        pk, pm = parents[k], parents[m] if m >= 0 else -1
+        if m >= 0 and pk != pm and mirror[pk] != pm:
+            raise ConfigError(
+                f"{source}:joints.{names[k]}.mirror",
+                names[m],
+                f"a joint whose parent ({names[pm]}) is {names[pk]} or its mirror",
+            )
+    return mirror

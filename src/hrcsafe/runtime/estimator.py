@@ -174,7 +174,11 @@ class _Person:
         if body is None:
             body = np.ones(skeleton.n_joints, dtype=bool)
         self.hidden_parts = HiddenPartBound(
-            skeleton, calibration.bones, body, settings.hidden_part_margin_m
+            skeleton,
+            calibration.bones,
+            body,
+            settings.hidden_part_margin_m,
+            settings.mirror_bone_tolerance,
         )
         self.bone_lengths = BoneLengthTracker(calibration.bones)
         self.frozen = FrozenFrameFilter()

@@ -25,8 +25,13 @@ possible hidden part is free to, and one inside the bound falls back and stops (
 fallback's reason names the hidden joints).  A hidden root with every tracked joint far from
 the robot changes nothing near it.  A bone never measured (a joint never seen at set-up)
 counts the skeleton's adult maximum for it (``Skeleton.max_bone_m``: 0.15 m from the pelvis to
-a hip, 0.55 m for a thigh).  Joints that the person's body does not have (``body``: e.g. the
-legs of an upper-body recording) are not bounded.
+a hip, 0.55 m for a thigh), unless its mirror bone on the other side of the body
+(``Skeleton.mirror``) was measured: then the mirror's length times :math:`1 + \\mu`
+(``mirror_tolerance``, 10 % by default), at most the adult maximum.  A person seen from both
+sides often hides a hip from every camera at set-up and afterwards (the hands hang in front of
+it); bounded from the other hip's 0.11 m instead of the 0.15 m maximum, the thigh grows 2.7 cm
+less (``docs/safety.md`` section 3).  Joints that the person's body does not have (``body``:
+e.g. the legs of an upper-body recording) are not bounded.
 """
 
 from __future__ import annotations
@@ -44,14 +49,30 @@ BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 
-def bone_path_lengths(skeleton: Skeleton, bones: BoneReference) -> FloatArray:
+def bone_path_lengths(
+    skeleton: Skeleton, bones: BoneReference, mirror_tolerance: float = 0.1
+) -> FloatArray:
     """:math:`L_{jk}` [m] for every pair of joints: the summed reference bone lengths along
-    the undirected bone tree (a bone never measured counts its adult maximum,
-    :meth:`Skeleton.max_bone_lengths`; 0 on the diagonal)."""
+    the undirected bone tree (0 on the diagonal).
+
+    A bone never measured counts :math:`\\min(\\ell_{max}, (1 + \\mu)\\,\\ell_{m})` when its
+    mirror bone (:meth:`Skeleton.mirror_joints`) was measured as :math:`\\ell_m`, else its adult
+    maximum :math:`\\ell_{max}` (:meth:`Skeleton.max_bone_lengths`); ``mirror_tolerance`` is
+    :math:`\\mu` [-].
+    """
+    if not 0.0 <= mirror_tolerance <= 1.0:
+        raise ConfigError("tracking.mirror_bone_tolerance", mirror_tolerance, "a number in [0, 1]")
     J = skeleton.n_joints
-    lengths = np.asarray(bones.lengths, dtype=float).copy()
-    unknown = ~np.isfinite(lengths)
-    lengths[unknown] = skeleton.max_bone_lengths()[unknown]
+    measured = np.asarray(bones.lengths, dtype=float)
+    lengths = measured.copy()
+    longest = skeleton.max_bone_lengths()
+    mirror = skeleton.mirror_joints()
+    for j in np.flatnonzero(~np.isfinite(lengths)).tolist():
+        m = int(mirror[j])
+        if m >= 0 and np.isfinite(measured[m]):
+            lengths[j] = min(float(longest[j]), (1.0 + mirror_tolerance) * float(measured[m]))
+        else:
+            lengths[j] = longest[j]
     L = np.full((J, J), np.inf)
     np.fill_diagonal(L, 0.0)
     for j, parent in enumerate(skeleton.parents.tolist()):
@@ -77,10 +98,18 @@ class HiddenPartBound:
         The joints the person has (bounded when hidden).
     margin : float
         Added to every bound [m] (bone-length and calibration uncertainty).
+    mirror_tolerance : float
+        :math:`\tau` [-] of a bone never measured that is bounded from its mirror bone
+        (:func:`bone_path_lengths`).
     """
 
     def __init__(
-        self, skeleton: Skeleton, bones: BoneReference, body: BoolArray, margin: float
+        self,
+        skeleton: Skeleton,
+        bones: BoneReference,
+        body: BoolArray,
+        margin: float,
+        mirror_tolerance: float = 0.1,
     ) -> None:
         body = np.asarray(body, dtype=bool)
         if body.shape != (skeleton.n_joints,):
@@ -90,7 +119,7 @@ class HiddenPartBound:
         self.skeleton = skeleton
         self.body = body
         self.margin = float(margin)
-        self.paths = bone_path_lengths(skeleton, bones)
+        self.paths = bone_path_lengths(skeleton, bones, mirror_tolerance)
 
     def hidden(self, state: HumanState) -> BoolArray:
         """The body's joints that ``state`` does not give."""

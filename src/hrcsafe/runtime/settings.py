@@ -24,6 +24,11 @@ class EstimatorSettings(Settings):
     hidden_part_margin_m : float
         Added [m] to the bound of every hidden body part (the hidden-body-part rule:
         uncertainty of the reference bone lengths and of the tracked joint it is bounded from).
+    mirror_bone_tolerance : float
+        How much longer [-] than its mirror bone (``Skeleton.mirror``) a bone never measured at
+        set-up is taken to be by the hidden-body-part rule (0.1: 10 %; never beyond the bone's
+        adult maximum ``max_bone_m``).  A person's left and right bones differ by a few per cent
+        (leg-length differences of more than 2 cm are rare).
     fusion : FusionSettings
         Timeout (no frame for this long: the human state is invalid and the robot brakes),
         re-ordering bounds (``[tracking.fusion]``).
@@ -37,6 +42,7 @@ class EstimatorSettings(Settings):
 
     bones_epsilon_m: float = number(0.03, lo=0.0, hi=0.5, unit="m")
     hidden_part_margin_m: float = number(0.05, lo=0.0, hi=1.0, unit="m")
+    mirror_bone_tolerance: float = number(0.1, lo=0.0, hi=1.0)
     fusion: FusionSettings = instance(FusionSettings, factory=FusionSettings)
     gates: GateSettings = instance(GateSettings, factory=GateSettings)
     process: ProcessSettings = instance(ProcessSettings, factory=ProcessSettings)

@@ -418,8 +418,8 @@ class TrackingSpec(Settings):
         in its start pose), so that the controller has a converged estimate at t = 0.
     estimator : EstimatorSettings
         The runtime's estimator (its keys share the ``[tracking]`` table:
-        ``bones_epsilon_m``, ``stop_margin_m``, ``[tracking.fusion]``, ``[tracking.gates]``,
-        ``[tracking.process]``).
+        ``bones_epsilon_m``, ``hidden_part_margin_m``, ``mirror_bone_tolerance``,
+        ``[tracking.fusion]``, ``[tracking.gates]``, ``[tracking.process]``).
     """
 
     section = "tracking"
