@@ -254,6 +254,12 @@ def test_the_bound_is_recorded_for_a_replay(ur5: RobotModel) -> None:
     old = {k: v for k, v in meta.items() if k != "stale_parts"}
     assert estimator_of(old, ur5).stale_parts is None
     assert json.loads(meta["stale_parts"]) is None
+    # ... and bounded a bone never measured by its adult maximum, not by its mirror bone
+    assert estimator_of(meta, ur5).skeleton.mirror_joints().max() >= 0
+    settings = json.loads(meta["estimator_settings"])
+    del settings["mirror_bone_tolerance"]
+    older = {**meta, "estimator_settings": json.dumps(settings)}
+    assert (estimator_of(older, ur5).skeleton.mirror_joints() == -1).all()
     # a malformed record is refused, naming the record
     for bad in ("{", '{"human_speed": 2.0}', '{"human_speed": -1, "trusted_age_s": 0.1}', "[1]"):
         with pytest.raises(ConfigError, match=r"hrcsafe\.perception"):

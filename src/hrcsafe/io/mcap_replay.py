@@ -322,7 +322,12 @@ def estimator_of(meta: dict[str, str], robot: RobotModel) -> HumanStateEstimator
     skeleton = default_skeleton()
     try:
         calibration = calibration_from_dict(json.loads(meta["calibration"]), skeleton)
-        settings = from_table(EstimatorSettings, json.loads(meta["estimator_settings"]))
+        table = json.loads(meta["estimator_settings"])
+        settings = from_table(EstimatorSettings, table)
+        if isinstance(table, dict) and "mirror_bone_tolerance" not in table:
+            # logs written before the mirror-bone bound counted a bone never measured at its
+            # adult maximum: the same skeleton without mirrors does
+            skeleton = dataclasses.replace(skeleton, mirror=None)
         offset = float(meta["sensor_offset_s"])
         ds = float(meta["ds"])
         # logs written before the stale-part bound had none
