@@ -10,7 +10,7 @@ import pytest
 
 from hrcsafe.errors import ScenarioError
 from hrcsafe.human.skeleton import default_skeleton
-from hrcsafe.runtime.estimator import MAX_PEOPLE, HumanStateEstimator
+from hrcsafe.runtime.estimator import MAX_BODY_ID, HumanStateEstimator
 from hrcsafe.sim.humans import Crowd, build_human, people_of
 from hrcsafe.sim.loop import simulate
 from hrcsafe.sim.perception import CameraPerception
@@ -99,8 +99,9 @@ def test_the_estimator_tracks_each_body_and_stops_when_one_is_lost(crowd) -> Non
     truth = [p.state(0.0).positions for p in people_of(motion)]
     np.testing.assert_allclose(out.positions[:J], truth[0], atol=0.05)
     np.testing.assert_allclose(out.positions[J:], truth[1], atol=0.05)
-    # bad body ids are dropped and counted; a new id starts a person of its own
-    est.process([_frame(-1, 0.3, a), _frame(MAX_PEOPLE, 0.3, a), _frame("x", 0.3, a)], 0.3)
+    # bad body ids are dropped and counted (and make the estimate invalid for the timeout:
+    # tests/runtime/test_estimator_bodies.py); a new id starts a person of its own
+    est.process([_frame(-1, 0.3, a), _frame(MAX_BODY_ID + 1, 0.3, a), _frame("x", 0.3, a)], 0.3)
     assert est.counters.frames_dropped_body == 3 and est.counters.people == 2
     # person 1 is not seen any more: after the timeout the whole estimate is invalid
     timeout = est.settings.fusion.timeout_s

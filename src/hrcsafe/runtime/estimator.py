@@ -37,16 +37,22 @@ acts on, at the runtime's time ``t``:
 
 Several people: frames carry the person's body id (:attr:`SkeletonFrame.body`); each person
 has a bank, a bone-length tracker and a hidden-part bound of their own, started by their first
-frame (the bone reference starts from the set-up person's) and the estimate stacks the people
+frame (the bone reference starts from the set-up person's; the first body seen is the set-up
+person, whatever its id) and the estimate stacks the people
 in body order (``P * J`` joints, the barriers' layout).  A person whose track times out makes
-the whole estimate invalid (the filter brakes): somebody the cameras lost may be anywhere.  At
-most :data:`MAX_PEOPLE` people; frames of further bodies are dropped and counted.
+the whole estimate invalid (the filter brakes): somebody the cameras lost may be anywhere.  A
+body id is any integer in :math:`[0, 2^{32})` (the ROS 2 message's; a body-tracking SDK numbers
+the people it sees as it likes), and at most :data:`MAX_PEOPLE` bodies are tracked.  A frame
+of a body that cannot be tracked (a further one, or an id that is not such an integer) is
+dropped and counted, and makes the estimate invalid for ``fusion.timeout_s`` after it: a person
+the estimator does not track is a person the filter cannot keep clear of.
 
 No ground truth enters here; the simulator scores the estimates after the run.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from types import MappingProxyType
 from typing import NamedTuple, Protocol, runtime_checkable
@@ -71,8 +77,10 @@ from hrcsafe.tracking.stuck import FrozenFrameFilter
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-#: Largest number of people the estimator tracks (body ids 0 .. MAX_PEOPLE - 1).
+#: Largest number of people (distinct body ids) the estimator tracks.
 MAX_PEOPLE = 8
+#: Body ids are unsigned 32-bit integers (``hrcsafe_msgs/msg/Skeleton``'s ``body``).
+MAX_BODY_ID = 2**32 - 1
 
 #: A joint counts as confident for the bone-length tracker when a camera frame captured at most
 #: this long ago [s] updated its position (a 30 Hz camera with 60 ms of latency: 93 ms).
@@ -136,7 +144,9 @@ class EstimatorCounters(NamedTuple):
     people : int
         People tracked (body ids seen).
     frames_dropped_body : int
-        Frames dropped for a body id that is not an integer in ``[0, MAX_PEOPLE)``.
+        Frames dropped for a body that cannot be tracked (an id that is not an integer in
+        ``[0, 2^32)``, or a body beyond :data:`MAX_PEOPLE`); each makes the estimate invalid
+        for ``fusion.timeout_s``.
     tentative_joints : int
         Joint estimates treated as hidden because their track was (re-)initialised and not yet
         confirmed (summed over estimates; :meth:`TrackerBank.confirmed`).
@@ -233,7 +243,10 @@ class HumanStateEstimator:
         self.sensor_offset_s = float(sensor_offset_s)
         self.recorder = recorder
         self.stale_parts = stale_parts
-        # body id -> person; the set-up person (body 0) from the start
+        # body id -> person; the set-up person from the start, under the id of the first body
+        # seen (0 until then; a body-tracking SDK may number its first person 1, or 4711)
+        self._setup_body = 0
+        self._seen_body = False
         self._people: dict[int, _Person] = {0: _Person(skeleton, calibration, settings)}
         self._last_t = 0.0
         self._invalid_s = 0.0
@@ -242,17 +255,20 @@ class HumanStateEstimator:
         self._bones_corrected = 0
         self._tentative = 0
         self._bad_body = 0
+        # sensors' time [s] of the last frame of a body that could not be tracked, and its id
+        self._untracked_at = -math.inf
+        self._untracked_body: object = None
         self._stale_inflated = 0
 
     @property
     def bank(self) -> TrackerBank:
-        """The filter bank of the set-up person (body 0)."""
-        return self._people[0].bank
+        """The filter bank of the set-up person (the first body seen)."""
+        return self._people[self._setup_body].bank
 
     @property
     def bone_lengths(self) -> BoneLengthTracker:
-        """The bone-length tracker of the set-up person (body 0)."""
-        return self._people[0].bone_lengths
+        """The bone-length tracker of the set-up person (the first body seen)."""
+        return self._people[self._setup_body].bone_lengths
 
     @property
     def people(self) -> tuple[int, ...]:
@@ -287,14 +303,25 @@ class HumanStateEstimator:
         for f in frames:
             self._frames += 1
             body = getattr(f, "body", 0)
-            if not (type(body) is int and 0 <= body < MAX_PEOPLE):
+            ok = type(body) is int and 0 <= body <= MAX_BODY_ID
+            person = self._people.get(body) if ok else None
+            if person is None and (not ok or len(self._people) >= MAX_PEOPLE):
                 self._bad_body += 1
+                stamp = getattr(f, "stamp", math.nan)
+                when = now if now is not None else stamp
+                if isinstance(when, float | int) and math.isfinite(when):
+                    self._untracked_at = max(self._untracked_at, float(when))
+                self._untracked_body = body
                 continue
-            person = self._people.get(body)
-            if person is None:
+            if person is None and not self._seen_body:
+                # the first body seen is the set-up person, whatever its id
+                person = self._people[body] = self._people.pop(self._setup_body)
+                self._setup_body = body
+            elif person is None:
                 person = self._people[body] = _Person(
                     self.skeleton, self.calibration, self.settings
                 )
+            self._seen_body = True
             if not person.frozen.is_frozen(f):
                 person.bank.process_or_drop(f, now)
 
@@ -316,6 +343,15 @@ class HumanStateEstimator:
         ``q``, the robot's joint positions [rad], is part of the perception interface)."""
         dt = max(0.0, t - self._last_t)
         self._last_t = t
+        timeout = self.settings.fusion.timeout_s
+        if t + self.sensor_offset_s - self._untracked_at <= timeout:
+            self._invalid_s += dt
+            return HumanState.invalid(
+                t,
+                self.skeleton.n_joints * len(self._people),
+                f"a body the estimator cannot track (id {self._untracked_body!r}; at most "
+                f"{MAX_PEOPLE} people, ids integers in [0, 2^32)) was seen within {timeout} s",
+            )
         states = []
         for body in self.people:
             state = self._estimate_person(self._people[body], t)
