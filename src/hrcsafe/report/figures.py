@@ -58,7 +58,7 @@ def _shade(ax: plt.Axes, log: object) -> None:
             color="k",
             alpha=0.12,
             lw=0,
-            label="brake (human state invalid)" if first else None,
+            label="brake (braking check, or no valid human state)" if first else None,
         )
         first = False
 
