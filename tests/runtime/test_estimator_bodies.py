@@ -98,3 +98,33 @@ def test_a_person_beyond_the_most_people_is_not_dropped_silently(ur5: RobotModel
     assert not out.valid and "999" in out.reason and f"at most {MAX_PEOPLE}" in out.reason
     assert out.positions.shape == (MAX_PEOPLE * J, 3)
     assert est.people == tuple(ids) and est.counters.frames_dropped_body >= 3
+
+
+def test_a_new_body_starts_only_with_a_frame_the_bank_takes(ur5: RobotModel) -> None:
+    est = _estimator(ur5)
+    assert est.people == () and not est.estimate(0.0, np.zeros(6)).valid  # nobody yet
+    # a frame without a valid joint starts nobody, and nothing brakes on it
+    empty = _frame(5, 0.0)
+    empty = SkeletonFrame(
+        "main", 0.0, empty.positions, empty.quaternions, np.zeros(J, bool), 0.0, 5
+    )
+    est.process([empty], 0.0)
+    assert est.people == () and est.counters.frames_dropped_body == 0
+    t = _feed(est, [5], 0.033, 0.4)
+    assert est.people == (5,) and est.estimate(t, np.zeros(6)).valid
+    # a new body whose first frame is malformed (an unknown camera, a non-finite joint): not
+    # a person, but the estimate is invalid for the timeout (it may be one)
+    unknown = _frame(6, t + 0.01)
+    unknown = SkeletonFrame(
+        "nowhere", unknown.stamp, unknown.positions, unknown.quaternions, unknown.valid,
+        unknown.arrival, 6,
+    )  # fmt: skip
+    bad = _frame(7, t + 0.01)
+    bad.positions[3] = np.nan
+    for frame in (unknown, bad):
+        est.process([frame], t + 0.01)
+        out = est.estimate(t + 0.02, np.zeros(6))
+        assert not out.valid and "cannot track" in out.reason
+    assert est.people == (5,) and est.counters.frames_dropped_body == 2
+    t2 = _feed(est, [5], t + 0.033, t + 0.033 + TIMEOUT + 0.05)
+    assert est.estimate(t2, np.zeros(6)).valid

@@ -222,7 +222,7 @@ def test_the_estimator_bounds_hidden_parts_with_its_mirror_tolerance() -> None:
             EstimatorSettings(mirror_bone_tolerance=tau),
             0.1,
         )
-        paths = est._people[0].hidden_parts.paths
+        paths = est._setup.hidden_parts.paths
         np.testing.assert_allclose(
             paths[IDX["l_hip"], IDX["pelvis"]], (1 + tau) * 0.1, rtol=0, atol=1e-12
         )

@@ -43,9 +43,11 @@ in body order (``P * J`` joints, the barriers' layout).  A person whose track ti
 the whole estimate invalid (the filter brakes): somebody the cameras lost may be anywhere.  A
 body id is any integer in :math:`[0, 2^{32})` (the ROS 2 message's; a body-tracking SDK numbers
 the people it sees as it likes), and at most :data:`MAX_PEOPLE` bodies are tracked.  A frame
-of a body that cannot be tracked (a further one, or an id that is not such an integer) is
-dropped and counted, and makes the estimate invalid for ``fusion.timeout_s`` after it: a person
-the estimator does not track is a person the filter cannot keep clear of.
+of a body that cannot be tracked (a further one, an id that is not such an integer, or a new
+body whose first frame the bank drops as malformed) is dropped and counted, and makes the
+estimate invalid for ``fusion.timeout_s`` after it: a person the estimator does not track is a
+person the filter cannot keep clear of.  A new body's frame without a valid joint starts
+nobody.
 
 No ground truth enters here; the simulator scores the estimates after the run.
 """
@@ -69,7 +71,7 @@ from hrcsafe.runtime.settings import EstimatorSettings
 from hrcsafe.runtime.stale_parts import StalePartBound
 from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
-from hrcsafe.tracking.results import TrackerCounters, summed_counters
+from hrcsafe.tracking.results import FrameStatus, TrackerCounters, summed_counters
 from hrcsafe.tracking.settings import FusionCamera
 from hrcsafe.tracking.sources import SkeletonSource
 from hrcsafe.tracking.stuck import FrozenFrameFilter
@@ -244,10 +246,9 @@ class HumanStateEstimator:
         self.recorder = recorder
         self.stale_parts = stale_parts
         # body id -> person; the set-up person from the start, under the id of the first body
-        # seen (0 until then; a body-tracking SDK may number its first person 1, or 4711)
-        self._setup_body = 0
-        self._seen_body = False
-        self._people: dict[int, _Person] = {0: _Person(skeleton, calibration, settings)}
+        # seen (a body-tracking SDK may number its first person 1, or 4711)
+        self._setup = _Person(skeleton, calibration, settings)
+        self._people: dict[int, _Person] = {}
         self._last_t = 0.0
         self._invalid_s = 0.0
         self._frames = 0
@@ -263,16 +264,17 @@ class HumanStateEstimator:
     @property
     def bank(self) -> TrackerBank:
         """The filter bank of the set-up person (the first body seen)."""
-        return self._people[self._setup_body].bank
+        return self._setup.bank
 
     @property
     def bone_lengths(self) -> BoneLengthTracker:
         """The bone-length tracker of the set-up person (the first body seen)."""
-        return self._people[self._setup_body].bone_lengths
+        return self._setup.bone_lengths
 
     @property
     def people(self) -> tuple[int, ...]:
-        """The body ids tracked, in the order the estimate stacks them."""
+        """The body ids tracked, in the order the estimate stacks them (none before the first
+        frame)."""
         return tuple(sorted(self._people))
 
     @property
@@ -305,25 +307,36 @@ class HumanStateEstimator:
             body = getattr(f, "body", 0)
             ok = type(body) is int and 0 <= body <= MAX_BODY_ID
             person = self._people.get(body) if ok else None
-            if person is None and (not ok or len(self._people) >= MAX_PEOPLE):
-                self._bad_body += 1
-                stamp = getattr(f, "stamp", math.nan)
-                when = now if now is not None else stamp
-                if isinstance(when, float | int) and math.isfinite(when):
-                    self._untracked_at = max(self._untracked_at, float(when))
-                self._untracked_body = body
+            if person is not None:
+                if not person.frozen.is_frozen(f):
+                    person.bank.process_or_drop(f, now)
                 continue
-            if person is None and not self._seen_body:
-                # the first body seen is the set-up person, whatever its id
-                person = self._people[body] = self._people.pop(self._setup_body)
-                self._setup_body = body
-            elif person is None:
-                person = self._people[body] = _Person(
-                    self.skeleton, self.calibration, self.settings
-                )
-            self._seen_body = True
-            if not person.frozen.is_frozen(f):
-                person.bank.process_or_drop(f, now)
+            valid = getattr(f, "valid", None)
+            if ok and isinstance(valid, np.ndarray) and valid.dtype == bool and not valid.any():
+                continue  # a new body without a joint seen: nobody yet
+            # a new body: the set-up person (the first body seen, whatever its id), or a
+            # person of their own; started only by a frame the bank takes
+            first = not self._people
+            if ok and first:
+                new = self._setup
+            elif ok and len(self._people) < MAX_PEOPLE:
+                new = _Person(self.skeleton, self.calibration, self.settings)
+            else:
+                self._untracked(f, body, now)
+                continue
+            if new.bank.process_or_drop(f, now).status is FrameStatus.DROPPED_INVALID:
+                self._untracked(f, body, now)
+                continue
+            self._people[body] = new
+
+    def _untracked(self, frame: object, body: object, now: float | None) -> None:
+        """Count a frame of a body that cannot be tracked (a further one, a malformed id or
+        first frame) and make the estimate invalid for the timeout after it."""
+        self._bad_body += 1
+        when = now if now is not None else getattr(frame, "stamp", math.nan)
+        if isinstance(when, float | int) and math.isfinite(when):
+            self._untracked_at = max(self._untracked_at, float(when))
+        self._untracked_body = body
 
     def update(self, t: float, q: FloatArray) -> HumanState:
         """Take the frames that have arrived by runtime time ``t`` [s] from every source (in
@@ -352,6 +365,9 @@ class HumanStateEstimator:
                 f"a body the estimator cannot track (id {self._untracked_body!r}; at most "
                 f"{MAX_PEOPLE} people, ids integers in [0, 2^32)) was seen within {timeout} s",
             )
+        if not self._people:
+            self._invalid_s += dt
+            return HumanState.invalid(t, self.skeleton.n_joints, "tracker: no frame yet")
         states = []
         for body in self.people:
             state = self._estimate_person(self._people[body], t)
