@@ -133,6 +133,13 @@ def test_frozen_frame_filter() -> None:
     assert not det.is_frozen(SkeletonFrame("b", 0.034, p.copy(), q, v, 0.08))  # other camera
     assert not det.is_frozen(SkeletonFrame("a", 0.066, p + 1e-9, q, v, 0.11))
     assert det.dropped == {"a": 1}
+    # frames that see nobody are never repeats (nothing to compare): a live camera in an empty
+    # cell sends them at every capture
+    none = np.zeros(SK.n_joints, dtype=bool)
+    z = np.zeros((SK.n_joints, 3))
+    for k in range(3):
+        assert not det.is_frozen(SkeletonFrame("a", 0.1 + 0.033 * k, z, q, none, 0.2))
+    assert det.dropped == {"a": 1}
 
 
 # ---------------------------------------------------------------------------- validation

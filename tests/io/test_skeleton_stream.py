@@ -805,3 +805,19 @@ def test_a_process_that_forgets_close_still_exits(endpoint: str) -> None:
     the interpreter from exiting; the source's callbacks run in Zenoh's thread."""
     done = subprocess.run([sys.executable, "-c", UNCLOSED, endpoint], timeout=30, check=False)
     assert done.returncode == 3
+
+
+def test_a_heartbeat_message_round_trips_as_a_frame_without_a_valid_joint() -> None:
+    from hrcsafe.human.skeleton import default_skeleton
+    from hrcsafe.io.skeleton_msg import decode_frame, encode_frame
+    from hrcsafe.tracking.frames import SkeletonFrame
+
+    names = default_skeleton().joint_names
+    J = len(names)
+    beat = SkeletonFrame(
+        "main", 2.5, np.zeros((J, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (J, 1)),
+        np.zeros(J, dtype=bool), 2.5, 7,
+    )  # fmt: skip
+    back = decode_frame(encode_frame(beat, names, 2_500_000_000), names, 2.6, 0.0)
+    assert back.camera_id == "main" and back.body == 7 and not back.valid.any()
+    assert back.stamp == pytest.approx(2.5, abs=1e-9)

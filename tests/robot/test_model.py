@@ -229,3 +229,21 @@ barrier = true
     assert np.all(worst <= model.lever_bound + 1e-12)
     np.testing.assert_allclose(worst[0, 1], 1.0, rtol=0, atol=1e-12)
     assert worst[0, 0] > 0.9  # the stroke out: 0.3 + 0.5 + 0.2 m from the axis
+    # the reach: the first joint's 0.1 m, then 0.3 + 0.5 + 0.2 m, and the radius
+    np.testing.assert_allclose(model.reach_bound, [0.1 + 1.0 + 0.05], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_the_reach_bound_bounds_every_capsule_in_every_pose(name: str, request) -> None:
+    """``reach_bound`` against sampling: no capsule point (radius included) of any pose within
+    the limits is farther from the base's origin, and the bound is not loose by much."""
+    model: RobotModel = request.getfixturevalue(name)
+    rng = np.random.default_rng(10)
+    far = np.zeros(model.capsules.n)
+    for _ in range(2000):
+        a, b = model.capsules_at(rng.uniform(model.q_lower, model.q_upper))
+        ends = np.maximum(np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1))
+        far = np.maximum(far, ends + model.capsules.radius)
+    assert np.all(far <= model.reach_bound + 1e-12)
+    # a triangle inequality along the chain: loose where offsets are perpendicular (UR5 0.31 m)
+    assert np.all(model.reach_bound <= far + 0.35)

@@ -25,7 +25,9 @@ receiver's skeleton's exactly, every value passes
 Orientation order: ROS quaternions are ``(x, y, z, w)``, a frame's are ``(w, x, y, z)``; the
 conversion is done here.  A joint that is not valid in the frame is sent with confidence ``0``
 (its pose as it is when finite, else position ``0`` and the identity orientation); a received
-joint is valid when its confidence is ``> 0``.
+joint is valid when its confidence is ``> 0``.  A message with every confidence ``0`` is a
+camera's capture that saw nobody (a heartbeat: what the estimator's monitored zone,
+``tracking.exit_radius_m``, needs to tell a camera that sees nobody from a dead one).
 """
 
 from __future__ import annotations

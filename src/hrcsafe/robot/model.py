@@ -166,15 +166,16 @@ class RobotKinematics(NamedTuple):
         return self.link_drift_origin + cross(self.link_drift_alpha, r) + cross(w, cross(w, r))
 
 
-def _lever_bound(
+def _chain_bounds(
     model: pin.Model,
     capsules: CapsuleSet,
     chain_mask: NDArray[np.bool_],
     q_lower: FloatArray,
     q_upper: FloatArray,
-) -> FloatArray:
-    r""":attr:`RobotModel.lever_bound`: a point :math:`p` of capsule :math:`i` moves at
-    :math:`\lVert \dot p\rVert \le \sum_k |\dot q_k|\, L_{ik}`.
+) -> tuple[FloatArray, FloatArray]:
+    r""":attr:`RobotModel.lever_bound` and :attr:`RobotModel.reach_bound`: a point :math:`p`
+    of capsule :math:`i` moves at :math:`\lVert \dot p\rVert \le \sum_k |\dot q_k|\, L_{ik}`,
+    and lies within :math:`R_i` of the base frame's origin (its radius included).
 
     A revolute joint :math:`k` moves :math:`p` at :math:`|\dot q_k|` times its distance from
     the joint's axis, at most :math:`\lVert p - o_k\rVert`.  From joint :math:`k`'s frame to
@@ -191,9 +192,12 @@ def _lever_bound(
     configuration; a prismatic joint :math:`k` moves every point at :math:`|\dot q_k|`
     (:math:`L_{ik} = 1`).  A bound from the joint placements, not from one pose: the distance
     from the base at ``q = 0`` is not one (the UR5's tool tip comes 0.997 m from its shoulder's
-    axis in some poses, 0.93 m from the base at ``q = 0``).
+    axis in some poses, 0.93 m from the base at ``q = 0``).  The same sum down to the base,
+    plus the capsule's radius, is :math:`R_i` (the first joint's placement in the base frame
+    included).
     """
     out = np.zeros(chain_mask.shape)
+    reach = np.zeros(capsules.n)
     for i, jid in enumerate(capsules.joint_ids.tolist()):
         ends = np.linalg.norm([capsules.a_local[i], capsules.b_local[i]], axis=1)
         # walk from the capsule's joint toward the base, summing the path below each joint
@@ -213,7 +217,8 @@ def _lever_bound(
             if prismatic:
                 path += float(max(abs(q_lower[iv]), abs(q_upper[iv])))
             j = int(model.parents[j])
-    return np.where(chain_mask, out, 0.0)
+        reach[i] = path + float(capsules.radius[i])
+    return np.where(chain_mask, out, 0.0), reach
 
 
 class RobotModel:
@@ -237,7 +242,10 @@ class RobotModel:
     lever_bound : FloatArray, shape (n, nv)
         :math:`L_{ik}`: how fast any point of capsule ``i``'s axis can move per unit speed of
         joint ``k``, in any configuration within the position limits [m/rad; 1 for a
-        prismatic joint; 0 where the joint does not move the capsule] (:func:`_lever_bound`).
+        prismatic joint; 0 where the joint does not move the capsule] (:func:`_chain_bounds`).
+    reach_bound : FloatArray, shape (n,)
+        How far [m] any point of capsule ``i`` (its radius included) can be from the base
+        frame's origin, in any configuration within the position limits.
     """
 
     def __init__(self, model: pin.Model, capsules: CapsuleSet, ee_frame: str, name: str) -> None:
@@ -281,7 +289,9 @@ class RobotModel:
             self._ee_mask[iv : iv + model.joints[j].nv] = True
             j = model.parents[j]
         self._views = _pinocchio_views(model, self.data)
-        self.lever_bound = _lever_bound(model, capsules, mask, self.q_lower, self.q_upper)
+        self.lever_bound, self.reach_bound = _chain_bounds(
+            model, capsules, mask, self.q_lower, self.q_upper
+        )
 
     def _rebuild_views(self) -> _PinocchioViews:
         """New views after ``self.data`` was replaced (they must read the current Data)."""

@@ -49,6 +49,22 @@ estimate invalid for ``fusion.timeout_s`` after it: a person the estimator does 
 person the filter cannot keep clear of.  A new body's frame without a valid joint starts
 nobody.
 
+People who leave (``exit_radius_m`` > 0, off by default).  A person whose track times out is
+*forgotten*, not a reason to brake, when their last estimate lay wholly outside the monitored
+zone (every valid joint, grown by its inflation and the largest body capsule's radius, farther
+than ``exit_radius_m`` from the robot base frame's z axis by :math:`c` at :math:`t_c`, and
+:math:`c - v_H (t - t_c) > 0`: taken from the estimate that showed them farthest out, since
+the joints they leave the view with bound the others loosely) and every calibrated camera has sent
+a well-formed frame within ``fusion.timeout_s`` (a frame without a valid joint when it sees
+nobody: a heartbeat).  With nobody left the estimate is valid and holds nobody while every
+camera keeps sending; a dead camera makes it invalid.  This rests on the cell: the cameras see
+the whole zone (anyone inside it is seen by a camera unless hidden by another body or the arm),
+and their heartbeats come from the sensor's captures (a camera stuck while it saw nobody
+cannot be told from a live one by its frames).  A person lost *inside* the zone still makes
+the estimate invalid: they may be hidden next to the arm.  The radius must be at least the
+arm's reach (:attr:`RobotModel.reach_bound`) plus :data:`EXIT_MARGIN_M`, so that somebody who
+comes back is seen again before they can reach a moving link.
+
 No ground truth enters here; the simulator scores the estimates after the run.
 """
 
@@ -62,6 +78,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from hrcsafe.errors import ConfigError
 from hrcsafe.human.bones import BoneLengthTracker, BoneReference, correct_bones
 from hrcsafe.human.skeleton import Skeleton
 from hrcsafe.human.state import HumanState
@@ -71,7 +88,12 @@ from hrcsafe.runtime.settings import EstimatorSettings
 from hrcsafe.runtime.stale_parts import StalePartBound
 from hrcsafe.tracking.bank import TrackerBank
 from hrcsafe.tracking.frames import SkeletonFrame
-from hrcsafe.tracking.results import FrameStatus, TrackerCounters, summed_counters
+from hrcsafe.tracking.results import (
+    FrameResult,
+    FrameStatus,
+    TrackerCounters,
+    summed_counters,
+)
 from hrcsafe.tracking.settings import FusionCamera
 from hrcsafe.tracking.sources import SkeletonSource
 from hrcsafe.tracking.stuck import FrozenFrameFilter
@@ -83,6 +105,14 @@ BoolArray = NDArray[np.bool_]
 MAX_PEOPLE = 8
 #: Body ids are unsigned 32-bit integers (``hrcsafe_msgs/msg/Skeleton``'s ``body``).
 MAX_BODY_ID = 2**32 - 1
+#: Least distance [m] between the arm's reach and the monitored zone's edge
+#: (``exit_radius_m``): a person coming back at 2.0 m/s needs 0.5 s from there, more than the
+#: tracker needs to see them again (one frame, the latency) and the arm to stop.
+EXIT_MARGIN_M = 1.0
+#: Speed bound [m/s] of a body part after the estimate that placed a person outside the zone
+#: (ISO 13855's 2.0 m/s; the controller's ``human_speed`` when the estimator has it, through
+#: its stale-part bound).
+EXIT_HUMAN_SPEED = 2.0
 
 #: A joint counts as confident for the bone-length tracker when a camera frame captured at most
 #: this long ago [s] updated its position (a 30 Hz camera with 60 ms of latency: 93 ms).
@@ -155,6 +185,8 @@ class EstimatorCounters(NamedTuple):
     stale_part_estimates : int
         Valid estimates (per person) in which a tracked joint older than the trusted age was
         inflated (:mod:`hrcsafe.runtime.stale_parts`).
+    people_left : int
+        People forgotten after they left the monitored zone (``exit_radius_m``).
     """
 
     frames: int
@@ -167,6 +199,7 @@ class EstimatorCounters(NamedTuple):
     frames_dropped_body: int = 0
     tentative_joints: int = 0
     stale_part_estimates: int = 0
+    people_left: int = 0
 
 
 class _Person:
@@ -194,6 +227,9 @@ class _Person:
         )
         self.bone_lengths = BoneLengthTracker(calibration.bones)
         self.frozen = FrozenFrameFilter()
+        # how far [m] beyond the monitored zone the person was at least, and when [s]
+        self.clearance = -math.inf
+        self.clearance_t = 0.0
 
 
 class HumanStateEstimator:
@@ -249,6 +285,22 @@ class HumanStateEstimator:
         # seen (a body-tracking SDK may number its first person 1, or 4711)
         self._setup = _Person(skeleton, calibration, settings)
         self._people: dict[int, _Person] = {}
+        exit_r = float(settings.exit_radius_m)
+        least = float(np.max(robot.reach_bound)) + EXIT_MARGIN_M
+        if exit_r and exit_r < least:
+            raise ConfigError(
+                "tracking.exit_radius_m",
+                exit_r,
+                f"0 (nobody is forgotten) or at least {least:.2f} m (the arm's reach "
+                f"{least - EXIT_MARGIN_M:.2f} m plus {EXIT_MARGIN_M} m)",
+            )
+        # the monitored zone: sensors' time [s] of each camera's newest well-formed frame
+        self._exit_r = exit_r
+        self._body_r = float(np.max(skeleton.capsule_radius))
+        self._exit_speed = EXIT_HUMAN_SPEED if stale_parts is None else stale_parts.human_speed
+        self._alive = dict.fromkeys(calibration.cameras, -math.inf)
+        self._left = 0
+        self._gone: list[TrackerCounters] = []
         self._last_t = 0.0
         self._invalid_s = 0.0
         self._frames = 0
@@ -287,15 +339,16 @@ class HumanStateEstimator:
                 stuck[cam] = stuck.get(cam, 0) + n
         return EstimatorCounters(
             frames=self._frames,
-            bank=summed_counters([p.bank.counters for p in people]),
+            bank=summed_counters([*self._gone, *(p.bank.counters for p in people)]),
             stuck_frames_dropped=MappingProxyType(stuck),
             hidden_part_estimates=self._hidden_bounded,
             bones_corrections=self._bones_corrected,
             invalid_s=self._invalid_s,
-            people=len(people),
+            people=len(people) + self._left,
             frames_dropped_body=self._bad_body,
             tentative_joints=self._tentative,
             stale_part_estimates=self._stale_inflated,
+            people_left=self._left,
         )
 
     def process(self, frames: Iterable[SkeletonFrame], now: float | None = None) -> None:
@@ -309,11 +362,16 @@ class HumanStateEstimator:
             person = self._people.get(body) if ok else None
             if person is not None:
                 if not person.frozen.is_frozen(f):
-                    person.bank.process_or_drop(f, now)
+                    self._alive_from(person.bank.process_or_drop(f, now))
                 continue
             valid = getattr(f, "valid", None)
             if ok and isinstance(valid, np.ndarray) and valid.dtype == bool and not valid.any():
-                continue  # a new body without a joint seen: nobody yet
+                # a new body without a joint seen: nobody yet (a camera's heartbeat)
+                if self._exit_r and not self._setup.bank.frame_problem(f, now):
+                    cid, stamp = f.camera_id, float(f.stamp)
+                    if cid in self._alive:
+                        self._alive[cid] = max(self._alive[cid], stamp)
+                continue
             # a new body: the set-up person (the first body seen, whatever its id), or a
             # person of their own; started only by a frame the bank takes
             first = not self._people
@@ -324,10 +382,40 @@ class HumanStateEstimator:
             else:
                 self._untracked(f, body, now)
                 continue
-            if new.bank.process_or_drop(f, now).status is FrameStatus.DROPPED_INVALID:
+            result = new.bank.process_or_drop(f, now)
+            if result.status is FrameStatus.DROPPED_INVALID:
                 self._untracked(f, body, now)
                 continue
+            self._alive_from(result)
             self._people[body] = new
+
+    def _alive_from(self, result: FrameResult) -> None:
+        """A well-formed frame shows that its camera captures (the monitored zone)."""
+        if result.status is not FrameStatus.DROPPED_INVALID and result.camera_id in self._alive:
+            self._alive[result.camera_id] = max(self._alive[result.camera_id], result.stamp)
+
+    def _cameras_alive(self, tau: float) -> bool:
+        """Every calibrated camera sent a well-formed frame within the timeout of ``tau``
+        [s, sensors' clock]."""
+        timeout = self.settings.fusion.timeout_s
+        return all(tau - s <= timeout for s in self._alive.values())
+
+    def _nobody(self, t: float) -> HumanState:
+        """A valid state without anybody in it (every joint invalid)."""
+        J = self.skeleton.n_joints
+        z = np.zeros((J, 3))
+        return HumanState(
+            t,
+            True,
+            np.full((J, 3), np.nan),
+            z,
+            z.copy(),
+            np.tile([1.0, 0.0, 0.0, 0.0], (J, 1)),
+            z.copy(),
+            z.copy(),
+            np.zeros(J, dtype=bool),
+            reason="nobody in the monitored zone",
+        )
 
     def _untracked(self, frame: object, body: object, now: float | None) -> None:
         """Count a frame of a body that cannot be tracked (a further one, a malformed id or
@@ -365,12 +453,17 @@ class HumanStateEstimator:
                 f"a body the estimator cannot track (id {self._untracked_body!r}; at most "
                 f"{MAX_PEOPLE} people, ids integers in [0, 2^32)) was seen within {timeout} s",
             )
-        if not self._people:
-            self._invalid_s += dt
-            return HumanState.invalid(t, self.skeleton.n_joints, "tracker: no frame yet")
+        tau = t + self.sensor_offset_s
         states = []
         for body in self.people:
-            state = self._estimate_person(self._people[body], t)
+            person = self._people[body]
+            state = self._estimate_person(person, t)
+            if not state.valid and self._exit_r and self._left_zone(person, t):
+                # left the monitored zone while every camera kept capturing: forgotten
+                self._gone.append(person.bank.counters)
+                del self._people[body]
+                self._left += 1
+                continue
             if not state.valid:
                 self._invalid_s += dt
                 reason = (
@@ -378,6 +471,12 @@ class HumanStateEstimator:
                 )
                 return HumanState.invalid(t, self.skeleton.n_joints * len(self._people), reason)
             states.append(state)
+        if not states:
+            if self._exit_r and self._cameras_alive(tau):
+                return self._nobody(t)
+            self._invalid_s += dt
+            reason = "tracker: no frame yet" if not self._left else "a camera sends no frames"
+            return HumanState.invalid(t, self.skeleton.n_joints, reason)
         return states[0] if len(states) == 1 else stack_people(states)
 
     def _estimate_person(self, person: _Person, t: float) -> HumanState:
@@ -429,7 +528,40 @@ class HumanStateEstimator:
         bounded = person.hidden_parts.bound(state)
         if bounded is not state:
             self._hidden_bounded += 1
+        if self._exit_r:
+            age = float(np.max(person.bank.position_ages(tau)[tracked]))
+            c = self._zone_clearance(bounded, age)
+            if c >= person.clearance - self._exit_speed * (t - person.clearance_t):
+                person.clearance, person.clearance_t = c, t
         return bounded
+
+    def _zone_clearance(self, state: HumanState, age: float) -> float:
+        """How far [m] the person of ``state`` is at least beyond ``exit_radius_m`` from the
+        base's z axis (``-inf`` without a valid joint), when its tracked data are at most
+        ``age`` [s] old: each valid joint grown by its inflation, the largest body capsule
+        radius, how far the person may have moved since the data (:math:`v_H a`) and how far
+        the filter's constant-acceleration mean carried it (:math:`|\\hat v| a + \\tfrac32
+        |\\hat a| a^2`: the speed at the data's time is at most :math:`|\\hat v| + |\\hat a| a`).
+        """
+        jv = state.joint_valid
+        if not jv.any() or not math.isfinite(age):
+            return -math.inf
+        p = state.positions[jv]
+        speed = np.linalg.norm(state.velocities[jv], axis=1)
+        accel = np.linalg.norm(state.accelerations[jv], axis=1)
+        grow = self._body_r + (self._exit_speed + speed) * age + 1.5 * accel * age * age
+        if state.inflation is not None:
+            grow = grow + state.inflation[jv]
+        return float(np.min(np.hypot(p[:, 0], p[:, 1]) - grow)) - self._exit_r
+
+    def _left_zone(self, person: _Person, t: float) -> bool:
+        """``person`` (whose track timed out) is outside the zone at runtime time ``t`` [s]:
+        beyond it by :math:`c` at :math:`t_c` (the estimate that showed it farthest out, less
+        what a body part at the speed bound covers since), while every camera captures."""
+        since = max(0.0, t - person.clearance_t)
+        return person.clearance - self._exit_speed * since > 0.0 and self._cameras_alive(
+            t + self.sensor_offset_s
+        )
 
 
 def stack_people(states: Sequence[HumanState]) -> HumanState:

@@ -29,6 +29,14 @@ class EstimatorSettings(Settings):
         set-up is taken to be by the hidden-body-part rule (0.1: 10 %; never beyond the bone's
         adult maximum ``max_bone_m``).  A person's left and right bones differ by a few per cent
         (leg-length differences of more than 2 cm are rare).
+    exit_radius_m : float
+        Radius [m] of the monitored zone around the robot base frame's z axis, for people who
+        leave (0: nobody is ever forgotten; :mod:`hrcsafe.runtime.estimator`).  A person whose
+        track times out is forgotten when their last estimate lay wholly outside it and every
+        camera still sends frames (a frame without a valid joint when it sees nobody); an empty
+        zone is then a valid state with nobody in it.  It relies on the cameras seeing the
+        whole zone; at least the arm's reach plus :data:`~hrcsafe.runtime.estimator.
+        EXIT_MARGIN_M`.
     fusion : FusionSettings
         Timeout (no frame for this long: the human state is invalid and the robot brakes),
         re-ordering bounds (``[tracking.fusion]``).
@@ -43,6 +51,7 @@ class EstimatorSettings(Settings):
     bones_epsilon_m: float = number(0.03, lo=0.0, hi=0.5, unit="m")
     hidden_part_margin_m: float = number(0.05, lo=0.0, hi=1.0, unit="m")
     mirror_bone_tolerance: float = number(0.1, lo=0.0, hi=1.0)
+    exit_radius_m: float = number(0.0, lo=0.0, hi=100.0, unit="m (0: never forget)")
     fusion: FusionSettings = instance(FusionSettings, factory=FusionSettings)
     gates: GateSettings = instance(GateSettings, factory=GateSettings)
     process: ProcessSettings = instance(ProcessSettings, factory=ProcessSettings)

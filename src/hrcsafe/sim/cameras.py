@@ -29,7 +29,8 @@ the tracking loop can run at any rate; real cameras plug in behind the same prot
 
 Camera frame: the optical convention, z along the viewing axis, x right, y down in the image.
 A frame is only emitted when at least one joint is visible (a tracker that sees nobody sends
-nothing: "data missing" in the paper's words).
+nothing: "data missing" in the paper's words), unless the camera sends heartbeats
+(``heartbeat``: then a frame without a valid joint); ``max_range_m`` limits how far it sees.
 
 Randomness is drawn in blocks of :data:`DRAW_BLOCK` consecutive captures: block ``b`` (captures
 ``b * DRAW_BLOCK`` to ``(b + 1) * DRAW_BLOCK - 1``) draws all its variates at once, as arrays and
@@ -167,6 +168,13 @@ class CameraConfig(Settings):
         Range [m] of the outlier jump length.
     occlusion : bool
         Hide joints by line of sight.
+    max_range_m : float
+        Joints farther than this [m] from the camera are not seen (0: no limit): a person who
+        walks away leaves the camera's view.
+    heartbeat : bool
+        At a capture that sees nobody, send a frame without a valid joint (a body-tracking
+        camera's frame with no body in it) instead of nothing: the estimator's monitored zone
+        (``tracking.exit_radius_m``) needs it to tell a camera that sees nobody from a dead one.
     seed : int
         Seed (>= 0) of the camera's randomness.
     """
@@ -202,6 +210,8 @@ class CameraConfig(Settings):
     outlier_probability: float = number(0.0, lo=0.0, hi=1.0)
     outlier_jump_m: tuple[float, ...] = numbers((0.3, 1.0), n=2, lo=0.0, hi=10.0, unit="m")
     occlusion: bool = flag(True)
+    max_range_m: float = number(0.0, lo=0.0, hi=20.0, unit="m (0: no limit)")
+    heartbeat: bool = flag(False)
     seed: int = integer(0, lo=0, hi=2**63 - 1)
 
     def check(self) -> None:
@@ -533,9 +543,21 @@ class SimulatedCamera:
             )
         state = self.motion.state(stamp)
         vis, n_visible = self._line_of_sight(state, stamp)
-        if n_visible == 0:
-            return None
         J = self._n_joints
+        if n_visible and c.max_range_m > 0.0:
+            far = np.linalg.norm(np.asarray(state.positions) - self._origin, axis=1)
+            vis &= far <= c.max_range_m
+            n_visible = int(np.count_nonzero(vis))
+        if n_visible == 0:
+            if not c.heartbeat:
+                return None
+            # nobody seen: a frame without a valid joint (kept as the last values: a stuck
+            # camera repeats it)
+            p, q, vis = np.zeros((J, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (J, 1)), vis
+            self._last_values = (p, q, vis)
+            return SkeletonFrame(
+                c.camera_id, stamp, p.copy(), q.copy(), vis.copy(), arrival, self.body
+            )
         p = np.empty((J, 3))
         q = np.empty((J, 4))
         transform_rows_kernel(

@@ -174,6 +174,8 @@ def tracking_setup(spec: TrackingSpec, seed: int) -> TrackingSetup:
                 stuck_windows=cam.stuck_windows,
                 outlier_probability=cam.outlier_probability,
                 occlusion=cam.occlusion,
+                max_range_m=cam.max_range_m,
+                heartbeat=cam.heartbeat,
                 seed=seed + 11 * k,
             )
         )
@@ -392,6 +394,7 @@ class CameraPerception:
             "hidden_part_estimates": c.hidden_part_estimates,
             "tentative_joints": c.tentative_joints,
             "stale_part_estimates": c.stale_part_estimates,
+            "people_left": c.people_left,
             "stuck_frames_dropped": dict(c.stuck_frames_dropped),
         }
 

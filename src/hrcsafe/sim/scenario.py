@@ -368,6 +368,11 @@ class CameraSpec(Settings):
         Probability per joint and frame of an outlier jump.
     occlusion : bool
         Hide joints by line of sight.
+    max_range_m : float
+        Joints farther than this [m] from the camera are not seen (0: no limit).
+    heartbeat : bool
+        At a capture that sees nobody, send a frame without a valid joint instead of nothing
+        (what ``tracking.exit_radius_m`` needs).
     """
 
     section = "tracking.camera"
@@ -389,6 +394,8 @@ class CameraSpec(Settings):
     stuck_windows: tuple[tuple[float, float], ...] = windows(hi=MAX_DURATION_S + 60.0)
     outlier_probability: float = number(0.0, lo=0.0, hi=1.0)
     occlusion: bool = flag(True)
+    max_range_m: float = number(0.0, lo=0.0, hi=20.0, unit="m (0: no limit)")
+    heartbeat: bool = flag(False)
 
 
 @dataclass(frozen=True)

@@ -421,6 +421,17 @@ class TrackerBank:
         self._gate_tot = [0] * 6
         self._by_camera = {cid: {"applied": 0, "dropped": 0} for cid in self._camera_ids}
 
+    def frame_problem(self, frame: object, now: float | None = None) -> str:
+        """Why :meth:`process_or_drop` would drop ``frame`` as malformed, or ``""`` when it
+        would take it; nothing is fused (a frame that only shows its camera is capturing)."""
+        if not isinstance(frame, SkeletonFrame):
+            return "not a SkeletonFrame"
+        try:
+            self._check(as_float64(frame), now)
+        except (TrackingError, SensorFrameError) as exc:
+            return str(exc)
+        return ""
+
     def _check(self, frame: SkeletonFrame, now: float | None) -> int:
         cid = frame.camera_id
         cam = self._cam_index.get(cid) if isinstance(cid, str) else None

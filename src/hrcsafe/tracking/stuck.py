@@ -20,7 +20,9 @@ class FrozenFrameFilter:
 
     A real tracker's noisy output never repeats bit for bit; a frozen driver does (the
     secondary camera of Fig. 15).  :meth:`is_frozen` compares the valid mask, the valid joints'
-    positions and quaternions with the previous frame of the same camera.
+    positions and quaternions with the previous frame of the same camera.  A frame without a
+    valid joint (a camera that sees nobody) is never a repeat: there is nothing to compare,
+    and a stuck camera that saw nobody cannot be told from a live one by its frames.
     """
 
     def __init__(self) -> None:
@@ -35,6 +37,8 @@ class FrozenFrameFilter:
             if prev is None or not np.array_equal(prev.valid, frame.valid):
                 return False
             v = frame.valid
+            if not v.any():
+                return False  # a frame that sees nobody has nothing to repeat
             same = np.array_equal(prev.positions[v], frame.positions[v]) and np.array_equal(
                 prev.quaternions[v], frame.quaternions[v]
             )
