@@ -189,9 +189,11 @@ def test_a_person_who_left_the_zone_is_forgotten_and_the_arm_may_go_on(ur5: Robo
     # the camera stops sending: nobody can be known to be absent any more
     out = est.estimate(t + 0.3, np.zeros(6))
     assert not out.valid and "camera" in out.reason
-    # somebody new comes in: tracked as a person of their own
+    # somebody new comes in: tracked as a person of their own, with a fresh bank (nothing of
+    # the one who left, their clearance beyond the zone included)
     t = _run(est, lambda t: [_at(9, t, 3.0)], t + 0.4, t + 0.8)
     assert est.people == (9,) and est.estimate(t, np.zeros(6)).valid
+    assert est._people[9] is not est._setup and est._people[9].clearance < 1.0
 
 
 @pytest.mark.parametrize(

@@ -284,6 +284,7 @@ class HumanStateEstimator:
         # body id -> person; the set-up person from the start, under the id of the first body
         # seen (a body-tracking SDK may number its first person 1, or 4711)
         self._setup = _Person(skeleton, calibration, settings)
+        self._setup_used = False
         self._people: dict[int, _Person] = {}
         exit_r = float(settings.exit_radius_m)
         least = float(np.max(robot.reach_bound)) + EXIT_MARGIN_M
@@ -373,8 +374,9 @@ class HumanStateEstimator:
                         self._alive[cid] = max(self._alive[cid], stamp)
                 continue
             # a new body: the set-up person (the first body seen, whatever its id), or a
-            # person of their own; started only by a frame the bank takes
-            first = not self._people
+            # person of their own (also after the set-up person left: a fresh one); started
+            # only by a frame the bank takes
+            first = not self._setup_used
             if ok and first:
                 new = self._setup
             elif ok and len(self._people) < MAX_PEOPLE:
@@ -388,6 +390,7 @@ class HumanStateEstimator:
                 continue
             self._alive_from(result)
             self._people[body] = new
+            self._setup_used = True
 
     def _alive_from(self, result: FrameResult) -> None:
         """A well-formed frame shows that its camera captures (the monitored zone)."""
