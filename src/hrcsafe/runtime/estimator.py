@@ -70,6 +70,7 @@ No ground truth enters here; the simulator scores the estimates after the run.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from types import MappingProxyType
@@ -369,9 +370,7 @@ class HumanStateEstimator:
             if ok and isinstance(valid, np.ndarray) and valid.dtype == bool and not valid.any():
                 # a new body without a joint seen: nobody yet (a camera's heartbeat)
                 if self._exit_r and not self._setup.bank.frame_problem(f, now):
-                    cid, stamp = f.camera_id, float(f.stamp)
-                    if cid in self._alive:
-                        self._alive[cid] = max(self._alive[cid], stamp)
+                    self._alive_at(f.camera_id, float(f.stamp))
                 continue
             # a new body: the set-up person (the first body seen, whatever its id), or a
             # person of their own (also after the set-up person left: a fresh one); started
@@ -393,9 +392,14 @@ class HumanStateEstimator:
             self._setup_used = True
 
     def _alive_from(self, result: FrameResult) -> None:
-        """A well-formed frame shows that its camera captures (the monitored zone)."""
-        if result.status is not FrameStatus.DROPPED_INVALID and result.camera_id in self._alive:
-            self._alive[result.camera_id] = max(self._alive[result.camera_id], result.stamp)
+        """A frame the bank took shows that its camera captures (the monitored zone)."""
+        if result.status is not FrameStatus.DROPPED_INVALID:
+            self._alive_at(result.camera_id, result.stamp)
+
+    def _alive_at(self, camera_id: str, stamp: float) -> None:
+        """Camera ``camera_id`` captured at ``stamp`` [s, sensors' clock]."""
+        if camera_id in self._alive:
+            self._alive[camera_id] = max(self._alive[camera_id], stamp)
 
     def _cameras_alive(self, tau: float) -> bool:
         """Every calibrated camera sent a well-formed frame within the timeout of ``tau``
@@ -405,20 +409,8 @@ class HumanStateEstimator:
 
     def _nobody(self, t: float) -> HumanState:
         """A valid state without anybody in it (every joint invalid)."""
-        J = self.skeleton.n_joints
-        z = np.zeros((J, 3))
-        return HumanState(
-            t,
-            True,
-            np.full((J, 3), np.nan),
-            z,
-            z.copy(),
-            np.tile([1.0, 0.0, 0.0, 0.0], (J, 1)),
-            z.copy(),
-            z.copy(),
-            np.zeros(J, dtype=bool),
-            reason="nobody in the monitored zone",
-        )
+        empty = HumanState.invalid(t, self.skeleton.n_joints, "nobody in the monitored zone")
+        return dataclasses.replace(empty, valid=True)
 
     def _untracked(self, frame: object, body: object, now: float | None) -> None:
         """Count a frame of a body that cannot be tracked (a further one, a malformed id or
@@ -509,8 +501,8 @@ class HumanStateEstimator:
         self._bones_corrected += n_corr
         inflation = None
         bound = self.stale_parts
-        if bound is not None:
-            ages = person.bank.position_ages(tau)
+        ages = person.bank.position_ages(tau) if bound is not None or self._exit_r else None
+        if bound is not None and ages is not None:
             stale = bound.stale(ages, tracked)
             if stale.any():
                 trusted = person.bank.positions_at(bound.trusted_times(tau, ages, stale))
@@ -531,9 +523,8 @@ class HumanStateEstimator:
         bounded = person.hidden_parts.bound(state)
         if bounded is not state:
             self._hidden_bounded += 1
-        if self._exit_r:
-            age = float(np.max(person.bank.position_ages(tau)[tracked]))
-            c = self._zone_clearance(bounded, age)
+        if self._exit_r and ages is not None:
+            c = self._zone_clearance(bounded, float(np.max(ages[tracked])))
             if c >= person.clearance - self._exit_speed * (t - person.clearance_t):
                 person.clearance, person.clearance_t = c, t
         return bounded
