@@ -5,6 +5,7 @@ with a camera that falls silent, the arm stays braked (somebody lost may be anyw
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,26 +20,18 @@ pytestmark = pytest.mark.slow  # closed-loop runs with cameras
 SK = default_skeleton()
 
 
+#: the scenario of examples/people-who-leave.toml (the demo's arm and path; a person 2.8 m in
+#: front who walks away to 6 m, out of the two cameras' 5.5 m range, before the task is done)
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "people-who-leave.toml"
+
+
 def _leaving(exit_radius: float, loss: list[list[float]] | None = None) -> Scenario:
-    """The demo's arm and path; a person 2.8 m in front who walks away (to 6 m, out of the
-    cameras' 5.5 m range) before the task is done, seen by two cameras that send heartbeats."""
-    raw = copy.deepcopy(load_scenario("demo").raw)
-    raw["duration_s"] = 7.0
-    raw["human"] = {
-        "kind": "scripted",
-        "pelvis_xyz": [2.8, 0.0, 0.2],
-        "yaw_deg": 180.0,
-        "target_xyz": [2.5, 0.0, 0.6],
-        "start_s": 60.0,  # never reaches
-        "walk": [{"xy": [2.8, 0.0], "wait_s": 0.3}, {"xy": [6.0, 0.0], "speed": 1.5}],
-    }
-    cams = [
-        {"id": "main", "eye": [-1.2, -2.3, 1.6], "max_range_m": 5.5, "heartbeat": True},
-        {"id": "secondary", "eye": [-0.6, 2.5, 0.9], "max_range_m": 5.5, "heartbeat": True},
-    ]
+    """The example with the monitored zone's radius ``exit_radius`` [m] (0: off) and the
+    secondary camera's ``loss`` windows."""
+    raw = copy.deepcopy(load_scenario(EXAMPLE).raw)
+    raw["tracking"]["exit_radius_m"] = exit_radius
     if loss is not None:
-        cams[1]["loss_windows"] = loss
-    raw["tracking"] = {"mode": "cameras", "exit_radius_m": exit_radius, "cameras": cams}
+        raw["tracking"]["cameras"][1]["loss_windows"] = loss
     return parse_data(raw, "a person who leaves")
 
 
