@@ -165,19 +165,44 @@ def default_skeleton() -> Skeleton:
     return _parse_skeleton(text, "hrcsafe/human/data/skeleton.toml")
 
 
+#: Most joints and capsules a skeleton file may define.
+MAX_SKELETON_PARTS = 256
+
+
+def _tables(data: dict[str, object], key: str, source: str) -> list[dict[str, object]]:
+    """``data[key]``: a non-empty array of tables, each with a non-empty string ``name``."""
+    items = data.get(key)
+    if (
+        not isinstance(items, list)
+        or not 0 < len(items) <= MAX_SKELETON_PARTS
+        or not all(isinstance(t, dict) for t in items)
+    ):
+        raise ConfigError(
+            f"{source}:{key}", items, f"[[{key}]] tables (1 to {MAX_SKELETON_PARTS} of them)"
+        )
+    for k, t in enumerate(items):
+        name = t.get("name")
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"{source}:{key}[{k}].name", name, "a non-empty string")
+    return items
+
+
 def _parse_skeleton(text: str, source: str) -> Skeleton:
-    data = tomllib.loads(text)
-    joints = data.get("joints")
-    capsules = data.get("capsules")
-    if not joints or not capsules:
-        raise ConfigError(f"{source}", None, "[[joints]] and [[capsules]] tables")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, None, f"a TOML document ({exc})") from None
+    joints = _tables(data, "joints", source)
+    capsules = _tables(data, "capsules", source)
     names = tuple(str(j["name"]) for j in joints)
     if len(set(names)) != len(names):
         raise ConfigError(f"{source}:joints", names, "unique joint names")
     parents = []
     max_bone = []
     for k, j in enumerate(joints):
-        parent = str(j.get("parent", ""))
+        parent = j.get("parent", "")
+        if not isinstance(parent, str):
+            raise ConfigError(f"{source}:joints.{names[k]}.parent", parent, "a joint's name")
         m = j.get("max_bone_m", 0.0 if parent == "" else DEFAULT_MAX_BONE_M)
         if isinstance(m, bool) or not isinstance(m, int | float) or not 0.0 <= m <= 2.0:
             raise ConfigError(f"{source}:joints.{names[k]}.max_bone_m", m, "a length in [0, 2] m")
@@ -198,9 +223,12 @@ def _parse_skeleton(text: str, source: str) -> Skeleton:
         for key in ("proximal", "distal"):
             if c.get(key) not in names:
                 raise ConfigError(f"{source}:capsules.{c.get('name')}.{key}", c.get(key), "a joint")
-        r = float(c.get("radius", -1.0))
-        if not r > 0:
-            raise ConfigError(f"{source}:capsules.{c.get('name')}.radius", r, "a radius > 0 m")
+        r = c.get("radius", -1.0)
+        if isinstance(r, bool) or not isinstance(r, int | float) or not 0.0 < r <= 1.0:
+            raise ConfigError(
+                f"{source}:capsules.{c.get('name')}.radius", r, "a radius in (0, 1] m"
+            )
+        r = float(r)
         cnames.append(str(c["name"]))
         prox.append(names.index(c["proximal"]))
         dist.append(names.index(c["distal"]))

@@ -126,7 +126,8 @@ def _camera(cid: str, doc: Any) -> FusionCamera:
     if np.abs(t).max() > 100.0:
         raise ConfigError(f"{where}.translation", t.tolist(), "a position within 100 m [m]")
     q = _numbers(doc.get("quaternion"), f"{where}.quaternion", 4)
-    norm = float(np.linalg.norm(q))
+    # (components beyond 2 are no unit quaternion: refused before a norm could overflow)
+    norm = float(np.linalg.norm(q)) if np.abs(q).max() <= 2.0 else math.inf
     if abs(norm - 1.0) > QUATERNION_NORM_TOL:
         raise ConfigError(f"{where}.quaternion", q.tolist(), "a unit quaternion (w, x, y, z)")
     R = quat_to_matrix(q / norm)
