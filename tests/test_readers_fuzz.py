@@ -1,6 +1,7 @@
-"""Every file reader over mutated files: a scenario or capsule file that is cut, garbled, has
-lines deleted or repeated, or a value replaced by anything (NaN, inf, huge, negative, a string,
-a list) is either read, and then within its documented ranges, or refused with the package's
+"""Every file reader over mutated files: a scenario, capsule or skeleton file that is cut,
+garbled, has lines deleted or repeated, or a value replaced by anything (NaN, inf, huge,
+negative, a string, a list) is either read, and then within its documented ranges, or refused
+with the package's
 own error; nothing else ever escapes.  (The Vicon reader has its own: test_vicon_fuzz.py.)"""
 
 from __future__ import annotations
@@ -9,12 +10,14 @@ import re
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hrcsafe.config import MAX_SETTINGS_FILE_BYTES
 from hrcsafe.errors import ConfigError, RobotModelError, ScenarioError
+from hrcsafe.human.skeleton import load_skeleton
 from hrcsafe.robot.model import RobotModel
 from hrcsafe.sim.scenario import Scenario, load_scenario, parse_scenario
 
@@ -23,6 +26,7 @@ SCENARIOS = {
     for n in ("demo", "block", "handover")
 }
 CAPSULES = resources.files("hrcsafe.robot").joinpath("data/ur5.toml").read_text()
+SKELETON = resources.files("hrcsafe.human").joinpath("data/skeleton.toml").read_text()
 NUMBER = re.compile(r"(?<![\w.])-?\d+(\.\d+)?(e-?\d+)?(?![\w.])")
 
 #: Replacement values: TOML literals of every kind that can go wrong.
@@ -115,6 +119,42 @@ def test_a_mutated_capsule_file_is_read_or_refused(tmp_path: Path, text: str) ->
     caps = robot.capsules
     assert caps.barrier.any()
     assert ((caps.radius > 0) & (caps.radius <= 1.0)).all()
+
+
+@st.composite
+def mutated_skeleton(draw: st.DrawFn) -> str:
+    """The packaged skeleton file mutated, and maybe one joint's name somewhere replaced (a
+    parent, a mirror, a capsule end) by another joint's, an empty string or a non-string."""
+    text = draw(mutated(SKELETON))
+    spots = list(re.finditer(r'"[a-z_]+"', text))
+    if spots and draw(st.booleans()):
+        m = spots[draw(st.integers(0, len(spots) - 1))]
+        new = draw(st.sampled_from(['"pelvis"', '"l_hip"', '"r_knee"', '""', "3", "[]"]))
+        text = text[: m.start()] + new + text[m.end() :]
+    return text
+
+
+@settings(
+    max_examples=300,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(text=mutated_skeleton())
+def test_a_mutated_skeleton_file_is_read_or_refused(tmp_path: Path, text: str) -> None:
+    """Read, and then a consistent skeleton, or refused with the package's ConfigError."""
+    path = tmp_path / "skeleton.toml"
+    path.write_text(text, encoding="utf-8")
+    try:
+        sk = load_skeleton(path)
+    except ConfigError:
+        return
+    J = sk.n_joints
+    assert sk.parents[0] == -1 and np.all(sk.parents[1:] < np.arange(1, J))
+    assert np.all((sk.capsule_radius > 0) & (sk.capsule_radius <= 1.0))
+    assert np.all((sk.capsule_proximal < J) & (sk.capsule_distal < J))
+    m = sk.mirror_joints()
+    assert np.all(m[m[m >= 0]] == np.flatnonzero(m >= 0))
 
 
 @pytest.mark.parametrize("reader", ["scenario", "capsules"])

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import re
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from hrcsafe.errors import ConfigError
 from hrcsafe.human.skeleton import default_skeleton, load_skeleton
@@ -74,63 +71,3 @@ def test_a_mirror_whose_parent_is_not_mirrored_is_refused(tmp_path: Path) -> Non
                         '"l_wrist"\nmirror = "r_elbow"\n', 1)  # fmt: skip
     with pytest.raises(ConfigError, match="parent"):
         load_skeleton(write(tmp_path, text))
-
-
-@st.composite
-def mutated_skeleton(draw: st.DrawFn) -> str:
-    """The packaged file with one to three mutations: a value or a name replaced, a line
-    deleted, repeated, swapped or cut, bytes inserted."""
-    text = TEXT
-    for _ in range(draw(st.integers(1, 3))):
-        lines = text.split("\\n")
-        kind = draw(st.sampled_from(["value", "name", "delete", "repeat", "swap", "cut", "bytes"]))
-        if kind == "value":
-            spots = list(re.finditer(r"(?<![\\w.])-?\\d+(\\.\\d+)?(?![\\w.])", text))
-            if spots:
-                m = spots[draw(st.integers(0, len(spots) - 1))]
-                new = draw(st.sampled_from(["nan", "inf", "-1", "0", "1e308", '"x"', "[]", "true"]))
-                text = text[: m.start()] + new + text[m.end() :]
-        elif kind == "name":
-            spots = list(re.finditer(r'"[a-z_]+"', text))
-            if spots:
-                m = spots[draw(st.integers(0, len(spots) - 1))]
-                new = draw(st.sampled_from(['"pelvis"', '"l_hip"', '"r_knee"', '""', "3", "[]"]))
-                text = text[: m.start()] + new + text[m.end() :]
-        elif kind == "delete" and len(lines) > 1:
-            del lines[draw(st.integers(0, len(lines) - 1))]
-            text = "\\n".join(lines)
-        elif kind == "repeat":
-            k = draw(st.integers(0, len(lines) - 1))
-            lines.insert(k, lines[k])
-            text = "\\n".join(lines)
-        elif kind == "swap" and len(lines) > 1:
-            i, j = draw(st.integers(0, len(lines) - 1)), draw(st.integers(0, len(lines) - 1))
-            lines[i], lines[j] = lines[j], lines[i]
-            text = "\\n".join(lines)
-        elif kind == "cut":
-            text = text[: draw(st.integers(0, len(text)))]
-        elif kind == "bytes":
-            k = draw(st.integers(0, len(text)))
-            text = text[:k] + draw(st.text(max_size=6)) + text[k:]
-    return text
-
-
-@settings(
-    max_examples=300,
-    deadline=None,
-    database=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
-@given(text=mutated_skeleton())
-def test_a_mutated_skeleton_file_is_read_or_refused(tmp_path: Path, text: str) -> None:
-    """Read, and then a consistent skeleton, or refused with the package's ConfigError."""
-    try:
-        sk = load_skeleton(write(tmp_path, text))
-    except ConfigError:
-        return
-    J = sk.n_joints
-    assert sk.parents[0] == -1 and np.all(sk.parents[1:] < np.arange(1, J))
-    assert np.all((sk.capsule_radius > 0) & (sk.capsule_radius <= 1.0))
-    assert np.all((sk.capsule_proximal < J) & (sk.capsule_distal < J))
-    m = sk.mirror_joints()
-    assert np.all(m[m[m >= 0]] == np.flatnonzero(m >= 0))
