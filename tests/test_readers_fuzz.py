@@ -1,8 +1,8 @@
 """Every file reader over mutated files: a scenario, capsule or skeleton file that is cut,
 garbled, has lines deleted or repeated, or a value replaced by anything (NaN, inf, huge,
 negative, a string, a list) is either read, and then within its documented ranges, or refused
-with the package's
-own error; nothing else ever escapes.  (The Vicon reader has its own: test_vicon_fuzz.py.)"""
+with the package's own error; nothing else ever escapes.  (The Vicon reader has its own:
+test_vicon_fuzz.py.)"""
 
 from __future__ import annotations
 
