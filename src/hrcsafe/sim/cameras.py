@@ -553,7 +553,7 @@ class SimulatedCamera:
                 return None
             # nobody seen: a frame without a valid joint (kept as the last values: a stuck
             # camera repeats it)
-            p, q, vis = np.zeros((J, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (J, 1)), vis
+            p, q = np.zeros((J, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (J, 1))
             self._last_values = (p, q, vis)
             return SkeletonFrame(
                 c.camera_id, stamp, p.copy(), q.copy(), vis.copy(), arrival, self.body
