@@ -2,7 +2,7 @@
 
 These are the implementations of the cycle's formulas (their NumPy reference forms live in the
 tests): one entry point per stage, writing into arrays the caller allocates, built from one
-helper per equation (``inline="always"``).  Settings come in as typed values
+helper per equation (:func:`hrcsafe._jit.helper`).  Settings come in as typed values
 (:class:`BarrierParams`), never as index-coded arrays.  Every entry
 point has an explicit signature (float64 inputs of any layout, read-only or not): it is compiled
 when this module is imported and loaded from the on-disk cache afterwards
@@ -701,7 +701,7 @@ def _cross3(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@helper(inline=False)
+@helper
 def log3(M):
     """Rotation vector ``(x, y, z)`` [rad] of a rotation matrix ``M`` (a tuple of its rows):
     Pinocchio's ``log3`` (``spatial/log.hxx``), with its renormalisation, Taylor branches and

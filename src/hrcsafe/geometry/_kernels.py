@@ -3,8 +3,8 @@ formulas.
 
 The closest points of two segments (Ericson, *Real-Time Collision Detection*, 2005, 5.1.9, in a
 branch-free form: :func:`segment_params`) and of a point and a segment
-(:func:`closest_on_segment`) are written once, as scalar helpers inlined into every kernel that
-needs them: the elementwise kernels behind the broadcasting functions
+(:func:`closest_on_segment`) are written once, as scalar helpers that every kernel that needs them
+calls (LLVM inlines them): the elementwise kernels behind the broadcasting functions
 (:func:`segment_pairs_kernel`, :func:`point_segment_kernel`), the all-pairs capsule kernels of
 the control cycle (:func:`capsule_pairs_kernel`, :func:`min_pair_distance`) and the occlusion
 tests (:func:`segments_hit_kernel`, :func:`line_of_sight_kernel`); the barrier kernels of
@@ -16,7 +16,7 @@ do the same arithmetic in a fraction of a microsecond per pair.
 
 Every kernel is compiled once for the argument types in its signature (float64 arrays of any
 layout) and cached on disk (``cache=True``), so that importing the package does not recompile
-and no kernel ever compiles inside a control cycle.  The scalar helpers are inlined into the
+and no kernel ever compiles inside a control cycle.  LLVM inlines the scalar helpers into the
 kernels that call them.
 
 :func:`line_of_sight_kernel` and :func:`transform_rows_kernel` serve the simulated cameras

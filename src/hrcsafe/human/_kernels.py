@@ -97,7 +97,7 @@ MIN_BONE_LENGTH = 1e-9
 PLANE_FALLBACK_WEIGHT = 0.25
 
 
-@helper(inline=False)
+@helper
 def _perp_unit(vx, vy, vz, ux, uy, uz):
     """The component of ``v`` perpendicular to the unit vector ``u``, normalised (zero if not
     longer than MIN_BONE_LENGTH), and its length: four floats."""
@@ -109,7 +109,7 @@ def _perp_unit(vx, vy, vz, ux, uy, uz):
     return 0.0, 0.0, 0.0, n
 
 
-@helper(inline=False)
+@helper
 def _quat(m00, m10, m20, m01, m11, m21, m02, m12, m22, reference, j):
     """Quaternion (w, x, y, z) of the rotation matrix with columns ``(m00, m10, m20)``, ...
 
@@ -137,7 +137,7 @@ def _quat(m00, m10, m20, m01, m11, m21, m02, m12, m22, reference, j):
     return w * s, a * s, b * s, c * s
 
 
-@helper(inline=False)
+@helper
 def _axis_pair(p, valid, axis_a, axis_b, axis_known, k):
     """``(usable, ux, uy, uz)``: the unit vector of ``p[axis_a[k]] - p[axis_b[k]]``, usable
     where ``axis_known[k]``, both joints are valid and the length is finite and above
@@ -151,7 +151,7 @@ def _axis_pair(p, valid, axis_a, axis_b, axis_known, k):
     return False, 0.0, 0.0, 0.0
 
 
-@helper(inline=False)
+@helper
 def _body_axes(p, valid, axis_a, axis_b, axis_known):
     """Root frame axes ``(left, up)`` (two 3-tuples, orthonormal) of one pose ``p`` (J, 3).
 
@@ -175,7 +175,7 @@ def _body_axes(p, valid, axis_a, axis_b, axis_known):
     return (lx, ly, lz), (yx, yy, yz)
 
 
-@helper(inline=False)
+@helper
 def _pose_root(valid, root, left, up, reference, x, y, q, defined, omega, alpha):
     """Start a pose: every bone undefined (x, y zero, the identity quaternion, NaN rates where
     ``omega`` and ``alpha`` are not empty), then the root's frame ``(left, up)``."""
@@ -199,7 +199,7 @@ def _pose_root(valid, root, left, up, reference, x, y, q, defined, omega, alpha)
         q[root, 0] = -1.0
 
 
-@helper(inline=False)
+@helper
 def _pose_walk(
     p, valid, steps, signs, left, up, vel, acc, reference, x, y, q, defined, omega, alpha
 ):
@@ -408,7 +408,7 @@ def root_rates_kernel(axes, h, out):
 # --------------------------------------------------------------------------------------------
 
 
-@helper(inline=False)
+@helper
 def _bisect_right(a, x):
     """:func:`bisect.bisect_right` of ``x`` in the sorted ``a`` (the same algorithm)."""
     lo, hi = 0, a.shape[0]

@@ -5,7 +5,7 @@ These are the implementations of the bank's filter formulas: the position LKF of
 docstrings give the models) and the gating and (re-)initialisation rules of
 :mod:`hrcsafe.tracking.bank`.  :func:`apply_frame` predicts, gates and updates a 9-state LKF and
 a 10-state EKF per joint for one camera frame, in one call, built from one helper per equation or
-rule (``inline="always"``); it uses the structure of the matrices instead of dense products:
+rule (:func:`hrcsafe._jit.helper`); it uses the structure of the matrices instead of dense products:
 
 * the transition matrices are identity plus a few blocks (``F = I + dt N + ...``), so
   :math:`F P F^T` is a few row and column operations;

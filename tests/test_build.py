@@ -1,0 +1,98 @@
+"""The build hook (``setup.py``): a built package carries its compiled kernels, so the first run
+after ``pip install .`` loads them instead of compiling them."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+import hrcsafe
+from hrcsafe import _jit
+
+PACKAGE = Path(hrcsafe.__file__).resolve().parent
+SETUP_PY = Path(__file__).resolve().parents[1] / "setup.py"
+
+
+@pytest.fixture(scope="module")
+def setup_module() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("hrcsafe_setup", SETUP_PY)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # not as __main__: setup() is not called
+    return mod
+
+
+def _load(build_lib: Path) -> subprocess.CompletedProcess[str]:
+    """A fresh interpreter that loads every kernel of the package in ``build_lib``: prints
+    whether the cache was cold and how many kernels it compiled."""
+    code = "from hrcsafe import _jit; print(_jit.load_kernels(), _jit._PROGRESS.compiled)"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(build_lib)
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=900
+    )
+
+
+@pytest.mark.slow
+def test_a_built_package_loads_its_kernels_without_compiling(
+    tmp_path: Path, setup_module: ModuleType
+) -> None:
+    lib = tmp_path / "lib"
+    shutil.copytree(PACKAGE, lib / "hrcsafe", ignore=shutil.ignore_patterns("__pycache__"))
+    # a reused build folder: an old cache entry is removed, not shipped
+    stale = lib / "hrcsafe" / "sim" / "__pycache__" / "_kernels.old-1.py311.nbi"
+    stale.parent.mkdir()
+    stale.write_bytes(b"old")
+    assert setup_module.precompile(lib)
+    assert not stale.exists()
+    indexes = sorted(p.name for p in (lib / "hrcsafe").rglob("*.nbi"))
+    assert len(indexes) == _jit._PROGRESS.count_kernels()  # one cache entry per kernel
+    loaded = _load(lib)
+    assert loaded.returncode == 0, loaded.stderr[-2000:]
+    assert loaded.stdout.split() == ["False", "0"]  # warm: nothing compiled
+    assert "compiling" not in loaded.stderr
+
+
+def test_a_failed_compilation_does_not_fail_the_build(
+    tmp_path: Path, setup_module: ModuleType, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # no package in the build folder: the compiling interpreter fails, the build goes on
+    (tmp_path / "hrcsafe").mkdir()
+    assert not setup_module.precompile(tmp_path)
+    assert "will compile at the first run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("editable", "env", "expected"),
+    [(False, None, 1), (True, None, 0), (False, "0", 0), (False, "1", 1)],
+)
+def test_the_hook_runs_for_a_wheel_unless_told_not_to(
+    setup_module: ModuleType,
+    monkeypatch: pytest.MonkeyPatch,
+    editable: bool,
+    env: str | None,
+    expected: int,
+) -> None:
+    from setuptools import Distribution
+    from setuptools.command.build_py import build_py
+
+    calls: list[Path] = []
+    monkeypatch.setattr(build_py, "run", lambda self: None)
+    monkeypatch.setattr(setup_module, "precompile", calls.append)
+    if env is None:
+        monkeypatch.delenv("HRCSAFE_PRECOMPILE", raising=False)
+    else:
+        monkeypatch.setenv("HRCSAFE_PRECOMPILE", env)
+    cmd = setup_module.BuildPyWithKernels(Distribution())
+    cmd.initialize_options()
+    cmd.editable_mode = editable
+    cmd.build_lib = "build/lib"
+    cmd.run()
+    assert len(calls) == expected
