@@ -54,6 +54,7 @@ class BuildPyWithKernels(build_py):
 def precompile(build_lib: Path) -> bool:
     """Compile every kernel of the package built in ``build_lib`` into its ``__pycache__``;
     ``True`` when it worked (a warning on stderr otherwise)."""
+    build_lib = build_lib.resolve()  # setuptools passes a relative path ("build/lib")
     pkg = build_lib / "hrcsafe"
     for stale in [*pkg.rglob("*.nbi"), *pkg.rglob("*.nbc")]:  # a reused build folder
         stale.unlink()

@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 from types import ModuleType
 
@@ -17,7 +18,8 @@ import hrcsafe
 from hrcsafe import _jit
 
 PACKAGE = Path(hrcsafe.__file__).resolve().parent
-SETUP_PY = Path(__file__).resolve().parents[1] / "setup.py"
+ROOT = Path(__file__).resolve().parents[1]
+SETUP_PY = ROOT / "setup.py"
 
 
 @pytest.fixture(scope="module")
@@ -41,20 +43,34 @@ def _load(build_lib: Path) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.slow
-def test_a_built_package_loads_its_kernels_without_compiling(
-    tmp_path: Path, setup_module: ModuleType
-) -> None:
-    lib = tmp_path / "lib"
-    shutil.copytree(PACKAGE, lib / "hrcsafe", ignore=shutil.ignore_patterns("__pycache__"))
-    # a reused build folder: an old cache entry is removed, not shipped
-    stale = lib / "hrcsafe" / "sim" / "__pycache__" / "_kernels.old-1.py311.nbi"
-    stale.parent.mkdir()
+def test_a_built_wheel_carries_its_kernels(tmp_path: Path) -> None:
+    """``pip wheel`` of the project (the path ``pip install .`` takes, offline): the wheel holds
+    one cache entry per kernel, and a fresh interpreter that imports the package unpacked from
+    it loads every kernel without compiling one."""
+    proj = tmp_path / "project"
+    proj.mkdir()
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, proj / name)
+    shutil.copytree(PACKAGE, proj / "src" / "hrcsafe", ignore=shutil.ignore_patterns("__pycache__"))
+    # a reused build folder: its old cache entry is removed, not shipped
+    stale = proj / "build" / "lib" / "hrcsafe" / "sim" / "__pycache__" / "_kernels.old-1.py311.nbi"
+    stale.parent.mkdir(parents=True)
     stale.write_bytes(b"old")
-    assert setup_module.precompile(lib)
-    assert not stale.exists()
-    indexes = sorted(p.name for p in (lib / "hrcsafe").rglob("*.nbi"))
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    built = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-build-isolation", "--no-deps", "--no-index",
+         "-w", str(tmp_path / "wheels"), str(proj)],
+        capture_output=True, text=True, env=env, timeout=900,
+    )  # fmt: skip
+    assert built.returncode == 0, built.stdout[-2000:] + built.stderr[-2000:]
+    (wheel,) = (tmp_path / "wheels").glob("hrcsafe-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        names = z.namelist()
+        z.extractall(tmp_path / "lib")
+    indexes = [n for n in names if n.endswith(".nbi")]
     assert len(indexes) == _jit._PROGRESS.count_kernels()  # one cache entry per kernel
-    loaded = _load(lib)
+    assert not any("old" in n for n in names)
+    loaded = _load(tmp_path / "lib")
     assert loaded.returncode == 0, loaded.stderr[-2000:]
     assert loaded.stdout.split() == ["False", "0"]  # warm: nothing compiled
     assert "compiling" not in loaded.stderr

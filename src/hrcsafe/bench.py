@@ -575,8 +575,9 @@ def _startup() -> dict[str, float]:
 
 def _first_demo(cold: bool) -> float:
     """Wall time [s] of ``hrcsafe demo`` (cameras, its report written) in a fresh process:
-    with an empty kernel cache (``cold``: what the first run after ``pip install`` pays, every
-    kernel compiled) or with the cache the package already has."""
+    with an empty kernel cache (``cold``: every kernel compiled, what the first run pays where
+    the wheel's compiled kernels do not fit) or with the cache the package already has (what
+    the first run after ``pip install .`` pays: the wheel carries its kernels)."""
     env = dict(os.environ)
     with tempfile.TemporaryDirectory(prefix="hrcsafe-bench-") as tmp:
         if cold:
