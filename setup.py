@@ -59,7 +59,8 @@ def precompile(build_lib: Path) -> bool:
     for stale in [*pkg.rglob("*.nbi"), *pkg.rglob("*.nbc")]:  # a reused build folder
         stale.unlink()
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
-    env["PYTHONPATH"] = str(build_lib)
+    # pip's build isolation puts the build environment (numba, NumPy) on PYTHONPATH: keep it
+    env["PYTHONPATH"] = os.pathsep.join([str(build_lib), *filter(None, [env.get("PYTHONPATH")])])
     print("hrcsafe: compiling the kernels into the wheel (about 20 s)", file=sys.stderr, flush=True)
     try:
         subprocess.run(

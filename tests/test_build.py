@@ -85,6 +85,28 @@ def test_a_failed_compilation_does_not_fail_the_build(
     assert "will compile at the first run" in capsys.readouterr().err
 
 
+def test_the_compiling_interpreter_keeps_the_build_environment(
+    tmp_path: Path, setup_module: ModuleType, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # pip's build isolation reaches numba and NumPy through PYTHONPATH (a fresh virtual
+    # environment has neither until the wheel is built): the built package goes first, the
+    # build environment stays; a NUMBA_CACHE_DIR would divert the cache from the package
+    seen: list[tuple[list[str], dict[str, str]]] = []
+    monkeypatch.setattr(
+        setup_module.subprocess, "run", lambda cmd, env, **kw: seen.append((cmd, env))
+    )
+    monkeypatch.setenv("PYTHONPATH", "/isolated/site")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/elsewhere")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "build" / "lib" / "hrcsafe").mkdir(parents=True)
+    assert setup_module.precompile(Path("build/lib"))
+    ((cmd, env),) = seen
+    lib = str((tmp_path / "build" / "lib").resolve())
+    assert env["PYTHONPATH"].split(os.pathsep) == [lib, "/isolated/site"]
+    assert "NUMBA_CACHE_DIR" not in env
+    assert cmd[-1] == str(Path(lib) / "hrcsafe")
+
+
 @pytest.mark.parametrize(
     ("editable", "env", "expected"),
     [(False, None, 1), (True, None, 0), (False, "0", 0), (False, "1", 1)],
