@@ -71,8 +71,15 @@ def precompile(build_lib: Path) -> bool:
             timeout=PRECOMPILE_TIMEOUT_S,
         )
     except (OSError, subprocess.SubprocessError) as exc:
+        why = (
+            f"exit status {exc.returncode}"
+            if isinstance(exc, subprocess.CalledProcessError)
+            else f"no result within {PRECOMPILE_TIMEOUT_S} s"
+            if isinstance(exc, subprocess.TimeoutExpired)
+            else str(exc)
+        )
         print(
-            f"hrcsafe: the kernels were not compiled into the wheel ({exc}); they will compile "
+            f"hrcsafe: the kernels were not compiled into the wheel ({why}); they will compile "
             "at the first run instead",
             file=sys.stderr,
         )

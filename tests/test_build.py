@@ -82,7 +82,9 @@ def test_a_failed_compilation_does_not_fail_the_build(
     # no package in the build folder: the compiling interpreter fails, the build goes on
     (tmp_path / "hrcsafe").mkdir()
     assert not setup_module.precompile(tmp_path)
-    assert "will compile at the first run" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "not compiled into the wheel (exit status 1)" in err
+    assert "will compile at the first run" in err
 
 
 def test_the_compiling_interpreter_keeps_the_build_environment(
