@@ -31,10 +31,29 @@ def setup_module() -> ModuleType:
     return mod
 
 
-def _load(build_lib: Path) -> subprocess.CompletedProcess[str]:
-    """A fresh interpreter that loads every kernel of the package in ``build_lib``: prints
-    whether the cache was cold and how many kernels it compiled."""
-    code = "from hrcsafe import _jit; print(_jit.load_kernels(), _jit._PROGRESS.compiled)"
+#: Run first in a fresh interpreter: nowhere is writable for numba (its test of a cache folder,
+#: a temporary file in it, fails everywhere), as for a package installed by root and run by a
+#: user without a writable home, or on a read-only file system.
+READ_ONLY = """
+from numba.core import caching
+def _read_only(self):
+    raise PermissionError(f"read-only: {self.get_cache_path()}")
+caching._CacheLocator.ensure_cache_path = _read_only
+"""
+
+
+def _load(
+    build_lib: Path, read_only: bool = False, modules: str = ""
+) -> subprocess.CompletedProcess[str]:
+    """A fresh interpreter that loads every kernel of the package in ``build_lib`` (or imports
+    ``modules``): prints whether the cache was cold, how many kernels it compiled and how many
+    found no writable cache."""
+    load = f"import {modules}; cold = None" if modules else "cold = _jit.load_kernels()"
+    code = (
+        (READ_ONLY if read_only else "")
+        + f"from hrcsafe import _jit\n{load}\n"
+        + "print(cold, _jit._PROGRESS.compiled, len(_jit._UNCACHED))"
+    )
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(build_lib)
     return subprocess.run(
@@ -72,8 +91,24 @@ def test_a_built_wheel_carries_its_kernels(tmp_path: Path) -> None:
     assert not any("old" in n for n in names)
     loaded = _load(tmp_path / "lib")
     assert loaded.returncode == 0, loaded.stderr[-2000:]
-    assert loaded.stdout.split() == ["False", "0"]  # warm: nothing compiled
+    assert loaded.stdout.split() == ["False", "0", "0"]  # warm: nothing compiled
     assert "compiling" not in loaded.stderr
+    # nothing writable (the package installed by root, run by a user without a home): the
+    # wheel's cache is read where it lies, and nothing compiles either
+    loaded = _load(tmp_path / "lib", read_only=True)
+    assert loaded.returncode == 0, loaded.stderr[-2000:]
+    assert loaded.stdout.split() == ["False", "0", str(_jit._PROGRESS.count_kernels())]
+
+
+@pytest.mark.slow
+def test_a_kernel_without_any_writable_cache_compiles_and_runs(tmp_path: Path) -> None:
+    """No shipped cache and nowhere to write one: the kernel compiles in memory (numba alone
+    would refuse to build it: "no locator available")."""
+    shutil.copytree(PACKAGE, tmp_path / "hrcsafe", ignore=shutil.ignore_patterns("__pycache__"))
+    loaded = _load(tmp_path, read_only=True, modules="hrcsafe.sim._kernels")
+    assert loaded.returncode == 0, loaded.stderr[-2000:]
+    n_sim = (PACKAGE / "sim" / "_kernels.py").read_text().count("\n@kernel(")
+    assert loaded.stdout.split() == ["None", str(n_sim), str(n_sim)]
 
 
 def test_a_failed_compilation_does_not_fail_the_build(

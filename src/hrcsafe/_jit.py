@@ -16,6 +16,11 @@ numba puts it (``$NUMBA_CACHE_DIR``, the package's ``__pycache__``, or the user-
 that is not writable).  A wheel built by ``pip install .`` carries the cache of its kernels
 (``setup.py`` compiles them into the built package), so the first run after the install loads
 them; a package used with another numba, NumPy, Python or CPU compiles them at its first run.
+Where the package's folder is not writable (installed by root, run by a service user) that
+shipped cache is read where it lies, before the user-wide one; where nothing is writable at
+all a kernel numba could not cache still compiles (numba alone refuses to build it), and every
+start compiles what the shipped cache does not hold.  ``$NUMBA_CACHE_DIR`` means that cache
+alone.
 """
 
 from __future__ import annotations
@@ -143,6 +148,81 @@ class _KernelCache(caching.FunctionCache):
     _impl_class = _CacheImpl
 
 
+class _ShippedLocator(_InTreeLocator):
+    """The package's own ``__pycache__`` (what the wheel shipped), read only: it need not be
+    writable, only there."""
+
+    def ensure_cache_path(self) -> None:
+        if not os.path.isdir(self.get_cache_path()):
+            raise OSError(f"no cache folder {self.get_cache_path()}")
+
+
+class _ShippedImpl(_numba_class("CompileResultCacheImpl")):  # type: ignore[misc]
+    _locator_classes: ClassVar[list[type]] = [_ShippedLocator]
+
+
+class _ShippedCache(caching.FunctionCache):
+    """The kernels the wheel shipped, loaded where the package's folder is not writable."""
+
+    _impl_class = _ShippedImpl
+
+
+#: Whether a kernel found no writable cache (then every start compiles what the wheel's cache
+#: does not hold, and :func:`load_kernels` compiles in one process: a second one's work would
+#: be lost).
+_UNCACHED: list[str] = []
+
+
+class _KernelCaches(caching._Cache):
+    """A kernel's caches: numba's (``$NUMBA_CACHE_DIR``, the package's ``__pycache__`` where it
+    is writable, else the user-wide cache) and, where that is not the package's own, the
+    wheel's read-only one, which is tried first.  ``$NUMBA_CACHE_DIR`` means that cache alone
+    (the benchmark's cold start sets it to an empty folder).  With no writable cache at all the
+    kernel still compiles, once per process."""
+
+    def __init__(self, func: Callable[..., Any]) -> None:
+        try:
+            self.own: caching.FunctionCache | None = _KernelCache(func)
+        except RuntimeError:  # numba found no writable cache folder anywhere
+            self.own = None
+            _UNCACHED.append(func.__qualname__)
+        self.shipped: caching.FunctionCache | None = None
+        own_locator = getattr(getattr(self.own, "_impl", None), "locator", None)
+        if not os.environ.get("NUMBA_CACHE_DIR") and not isinstance(own_locator, _InTreeLocator):
+            try:
+                self.shipped = _ShippedCache(func)
+            except RuntimeError:  # no __pycache__ beside the module
+                self.shipped = None
+
+    @property
+    def cache_path(self) -> str | None:
+        return None if self.own is None else self.own.cache_path
+
+    def load_overload(self, sig: Any, target_context: Any) -> Any:
+        for cache in (self.shipped, self.own):
+            if cache is not None:
+                cres = cache.load_overload(sig, target_context)
+                if cres is not None:
+                    return cres
+        return None
+
+    def save_overload(self, sig: Any, cres: Any) -> None:
+        if self.own is not None:
+            self.own.save_overload(sig, cres)
+
+    def enable(self) -> None:
+        if self.own is not None:
+            self.own.enable()
+
+    def disable(self) -> None:
+        if self.own is not None:
+            self.own.disable()
+
+    def flush(self) -> None:
+        if self.own is not None:
+            self.own.flush()
+
+
 #: A kernel that takes longer than this [s] to load is being compiled: stderr says so (a
 #: cached kernel loads in milliseconds; the first one also pays numba's start-up, hence the
 #: longer wait for it).
@@ -176,7 +256,10 @@ class _Progress:
         if not self.told:
             self.told = True
             print(
-                "hrcsafe: compiling its kernels (once after an install or an upgrade; "
+                "hrcsafe: compiling its kernels (no writable folder for their cache: every "
+                "start compiles them; NUMBA_CACHE_DIR names one)"
+                if _UNCACHED
+                else "hrcsafe: compiling its kernels (once after an install or an upgrade; "
                 "later runs load them from the cache)",
                 file=sys.stderr,
                 flush=True,
@@ -202,7 +285,7 @@ def kernel(signature: Any) -> Callable[[F], F]:
 
     def wrap(func: F) -> F:
         disp: Any = numba.njit(func)
-        disp._cache = _KernelCache(func)  # what Dispatcher.enable_caching() sets
+        disp._cache = _KernelCaches(func)  # where Dispatcher.enable_caching() sets its cache
         name = f"{func.__module__.removeprefix('hrcsafe.')}.{func.__name__}"
         wait = FIRST_COMPILE_NOTICE_S if _PROGRESS.done == 0 else COMPILE_NOTICE_S
         timer = threading.Timer(wait, _PROGRESS.notice, args=(name,))
@@ -263,7 +346,8 @@ def load_kernels() -> bool:
     importlib.import_module(PROBE_MODULE)
     cold = _PROGRESS.compiled > before  # the probe's kernel was not in the cache
     child = None
-    if cold and (os.cpu_count() or 1) > 1 and not all(m in sys.modules for m in KERNEL_GROUPS[0]):
+    parallel = (os.cpu_count() or 1) > 1 and not _UNCACHED  # the second process's cache
+    if cold and parallel and not all(m in sys.modules for m in KERNEL_GROUPS[0]):
         if not os.environ.get("HRCSAFE_QUIET_COMPILE"):
             print(
                 "hrcsafe: compiling its kernels in two processes (the tracker's and the human "
