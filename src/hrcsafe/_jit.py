@@ -167,9 +167,9 @@ class _ShippedCache(caching.FunctionCache):
     _impl_class = _ShippedImpl
 
 
-#: Whether a kernel found no writable cache (then every start compiles what the wheel's cache
-#: does not hold, and :func:`load_kernels` compiles in one process: a second one's work would
-#: be lost).
+#: The kernels that found no writable cache (when any did, every start compiles what the
+#: wheel's cache does not hold, and :func:`load_kernels` compiles in one process: a second
+#: one's work would be lost).
 _UNCACHED: list[str] = []
 
 
