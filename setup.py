@@ -66,7 +66,6 @@ def precompile(build_lib: Path) -> bool:
         subprocess.run(
             [sys.executable, "-c", _COMPILE, str(pkg)],
             env=env,
-            cwd=build_lib,
             check=True,
             timeout=PRECOMPILE_TIMEOUT_S,
         )

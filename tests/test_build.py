@@ -88,7 +88,7 @@ def test_a_built_wheel_carries_its_kernels(tmp_path: Path) -> None:
         z.extractall(tmp_path / "lib")
     indexes = [n for n in names if n.endswith(".nbi")]
     assert len(indexes) == _jit._PROGRESS.count_kernels()  # one cache entry per kernel
-    assert not any("old" in n for n in names)
+    assert not any(stale.name in n for n in names)
     loaded = _load(tmp_path / "lib")
     assert loaded.returncode == 0, loaded.stderr[-2000:]
     assert loaded.stdout.split() == ["False", "0", "0"]  # warm: nothing compiled

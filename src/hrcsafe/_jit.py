@@ -187,7 +187,7 @@ class _KernelCaches(caching._Cache):
             self.own = None
             _UNCACHED.append(func.__qualname__)
         self.shipped: caching.FunctionCache | None = None
-        own_locator = getattr(getattr(self.own, "_impl", None), "locator", None)
+        own_locator = None if self.own is None else self.own._impl.locator
         if not os.environ.get("NUMBA_CACHE_DIR") and not isinstance(own_locator, _InTreeLocator):
             try:
                 self.shipped = _ShippedCache(func)
